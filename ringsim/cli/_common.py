@@ -1,0 +1,197 @@
+"""Argument types, shared option groups and output formatting of the CLI."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import numpy as np
+
+__all__ = ["OneLineParser", "emit", "float_list", "id_list", "add_json", "add_driver_args",
+           "driver_coefficients", "value_range"]
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """ArgumentParser whose usage errors are one line on stderr and exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def float_list(count=None, name="value"):
+    """argparse type: comma-separated floats, optionally exactly ``count`` of them."""
+
+    def parse(text):
+        try:
+            values = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated numbers for {name}, "
+                                             f"got {text!r}") from None
+        if count is not None and len(values) != count:
+            raise argparse.ArgumentTypeError(f"{name} needs {count} comma-separated numbers, "
+                                             f"got {len(values)} in {text!r}")
+        if not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        return values
+
+    return parse
+
+
+def id_list(text):
+    """argparse type: comma-separated vehicle ids (1-based); ``a-b`` ranges allowed."""
+    ids = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part[1:]:
+                lo, hi = part.split("-", 1)
+                ids.extend(range(int(lo), int(hi) + 1))
+            elif part:
+                ids.append(int(part))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integer vehicle ids "
+                                         f"(e.g. 4,9,10 or 17-24), got {text!r}") from None
+    return tuple(ids)
+
+
+def value_range(text):
+    """argparse type: ``start:stop:step`` (inclusive of stop) or a comma-separated list."""
+    try:
+        if ":" in text:
+            parts = [float(x) for x in text.split(":")]
+            if len(parts) != 3 or parts[2] <= 0:
+                raise ValueError
+            start, stop, step = parts
+            count = int(math.floor((stop - start) / step + 1e-9)) + 1
+            if count < 1:
+                raise ValueError
+            return tuple(float(round(start + i * step, 12)) for i in range(count))
+        return tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected start:stop:step with step > 0 and "
+                                         f"stop >= start, or a comma list, got {text!r}") from None
+
+
+def add_json(parser):
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object on stdout instead of a table")
+
+
+def add_driver_args(parser, grid=False):
+    """Options that define the linear drivers: ``--linear`` or ``--hdv`` with its parameters."""
+    g = parser.add_argument_group("drivers (give --linear, or --hdv with its parameters)")
+    if not grid:
+        g.add_argument("--linear", type=float_list(3, "--linear"), metavar="A1,A2,A3",
+                       help="linear HDV coefficients alpha1,alpha2,alpha3 [1/s^2,1/s,1/s]")
+    g.add_argument("--hdv", choices=("ovm", "idm"), default=None,
+                   help="nominal car-following model to linearise (default ovm when its "
+                        "parameters are given)")
+    num = float if not grid else value_range
+    for flag, help_ in (("--alpha", "OVM alpha [1/s] (default 0.6)"),
+                        ("--beta", "OVM beta [1/s] (default 0.9)")):
+        g.add_argument(flag, type=num, default=None, help=help_)
+    for flag, help_ in (("--v-max", "OVM v_max [m/s] (default 30)"),
+                        ("--s-st", "OVM s_st [m] (default 5)"),
+                        ("--s-go", "OVM s_go [m] (default 35)"),
+                        ("--idm-a", "IDM a [m/s^2] (default 1.0)"),
+                        ("--idm-b", "IDM b [m/s^2] (default 1.5)"),
+                        ("--v0", "IDM v0 [m/s] (default 30)"),
+                        ("--s0", "IDM s0 [m] (default 2)"),
+                        ("--headway", "IDM T [s] (default 1.0)"),
+                        ("--delta", "IDM delta [-] (default 4)")):
+        g.add_argument(flag, type=float, default=None, help=help_)
+    g.add_argument("--v-eq", type=float, default=None, help="equilibrium speed [m/s]")
+    g.add_argument("--s-eq", type=num, default=None, help="equilibrium spacing [m]")
+
+
+_OVM_FLAGS = {"alpha": "alpha", "beta": "beta", "v_max": "v_max", "s_st": "s_st", "s_go": "s_go"}
+_IDM_FLAGS = {"idm_a": "a", "idm_b": "b", "v0": "v0", "s0": "s0", "headway": "T", "delta": "delta"}
+
+
+def driver_model(args):
+    """The nominal :class:`OVM` / :class:`IDM` from ``--hdv`` options (scalars only)."""
+    from ..carfollow import hdv_model
+    from ..errors import ParameterError
+
+    name = args.hdv or "ovm"
+    own, other = (_OVM_FLAGS, _IDM_FLAGS) if name == "ovm" else (_IDM_FLAGS, _OVM_FLAGS)
+    stray = [f"--{k.replace('_', '-')}" for k in other if getattr(args, k, None) is not None]
+    if stray:
+        raise ParameterError(f"{stray[0]} is not a parameter of --hdv {name}")
+    params = {p: getattr(args, k) for k, p in own.items() if getattr(args, k, None) is not None}
+    return hdv_model(name, **params)
+
+
+def driver_coefficients(args):
+    """``((alpha1, alpha2, alpha3), inputs)`` from the driver options of ``args``.
+
+    ``inputs`` records how the coefficients were obtained (stored with results).
+    """
+    from ..errors import ParameterError
+
+    model_given = args.hdv is not None or any(
+        getattr(args, k, None) is not None for k in (*_OVM_FLAGS, *_IDM_FLAGS, "v_eq", "s_eq"))
+    if getattr(args, "linear", None) is not None:
+        if model_given:
+            raise ParameterError("give either --linear or --hdv with its parameters, not both")
+        return tuple(args.linear), {"drivers": "linear"}
+    if not model_given:
+        raise ParameterError("give the drivers: --linear A1,A2,A3 or --hdv ovm|idm with "
+                             "--v-eq or --s-eq")
+    model = driver_model(args)
+    if (args.v_eq is None) == (args.s_eq is None):
+        raise ParameterError("give exactly one of --v-eq [m/s] and --s-eq [m] for --hdv")
+    c = model.linear_coefficients(v_eq=args.v_eq, s_eq=args.s_eq)
+    inputs = {"drivers": model.name.lower(), "v_eq": args.v_eq, "s_eq": args.s_eq}
+    inputs.update({f"hdv_{k}": float(v) for k, v in vars(model).items()})
+    return c.as_tuple(), inputs
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        obj = float(obj)
+        return obj if math.isfinite(obj) else None
+    return obj
+
+
+def _format_value(v):
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, list):
+        if v and isinstance(v[0], list):
+            return "\n" + "\n".join("    " + "  ".join(_format_value(x).rjust(10) for x in row)
+                                    for row in v)
+        return ", ".join(_format_value(x) for x in v)
+    if isinstance(v, dict):
+        return "\n" + "\n".join(f"    {k}: {_format_value(x)}" for k, x in v.items())
+    if v is None:
+        return "nan"
+    return str(v)
+
+
+def emit(result, args, stream=None):
+    """Print ``result`` as one JSON object (``--json``) or a readable key/value table."""
+    stream = stream or sys.stdout
+    data = _jsonable(result)
+    if getattr(args, "json", False):
+        json.dump(data, stream, allow_nan=False)
+        stream.write("\n")
+        return
+    hidden = data.pop("_table_hidden", [])
+    width = max((len(k) for k in data), default=0)
+    for key, value in data.items():
+        if key in hidden:
+            continue
+        stream.write(f"{key.ljust(width)}  {_format_value(value)}\n")

@@ -1,0 +1,58 @@
+"""``ringsim design``: H2-optimal cooperative gain (or the ACC baseline) for one formation."""
+
+from __future__ import annotations
+
+from ._common import add_driver_args, add_json, driver_coefficients, float_list, id_list
+
+
+def register(sub):
+    p = sub.add_parser("design", help="H2-optimal cooperative gain K_S (or ACC J1) of a formation",
+                       description="Design the H2-optimal cooperative gain K_S for the AVs at "
+                                   "--avs on a ring of --n vehicles, or evaluate the ACC "
+                                   "baseline J1 with --acc.")
+    p.add_argument("--n", type=int, required=True, help="number of vehicles on the ring")
+    p.add_argument("--avs", type=id_list, required=True, help="AV ids, e.g. 4,9,10 or 17-24")
+    add_driver_args(p)
+    p.add_argument("--gamma", type=float_list(None, "--gamma"), default=None,
+                   metavar="GS,GV[,GU]", help="weights gamma_s,gamma_v,gamma_u "
+                   "(default 0.03,0.15,0.1; two values with --acc)")
+    p.add_argument("--method", choices=("riccati", "lmi"), default="riccati",
+                   help="riccati (default) or the LMI cross-check (needs the lmi extra)")
+    p.add_argument("--acc", type=float_list(2, "--acc"), default=None, metavar="KS,KV",
+                   help="evaluate the noncooperative ACC baseline J1 with gains ks,kv instead")
+    p.add_argument("-o", "--output", default=None, help="write the gains to this HDF5 file")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    add_json(p)
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from ..errors import ParameterError
+    from ..linear import MixedRing, acc_performance, cooperative_gain
+
+    coeffs, inputs = driver_coefficients(args)
+    ring = MixedRing(args.n, args.avs, *coeffs)
+    base = {"n": ring.n, "avs": list(ring.avs), "alpha": list(coeffs)}
+    if args.acc is not None:
+        if args.output:
+            raise ParameterError("-o writes a cooperative gain; it cannot be used with --acc")
+        gamma = args.gamma or (0.01, 0.05)
+        if len(gamma) != 2:
+            raise ParameterError(f"--gamma needs 2 values (gamma_s,gamma_v) with --acc, "
+                                 f"got {len(gamma)}")
+        r = acc_performance(ring, args.acc[0], args.acc[1], gamma)
+        return {**base, "controller": "acc", "ks": r.ks, "kv": r.kv, "gamma": list(r.gamma),
+                "J": r.J, "h2_squared": r.h2_squared, "max_real_pole": r.max_real_pole}
+    gamma = args.gamma or (0.03, 0.15, 0.1)
+    if len(gamma) != 3:
+        raise ParameterError(f"--gamma needs 3 values (gamma_s,gamma_v,gamma_u), got {len(gamma)}")
+    d = cooperative_gain(ring, gamma, method=args.method)
+    out = {**base, "controller": "h2", "method": d.method, "gamma": list(d.gamma), "J": d.J,
+           "h2_squared": d.h2_squared, "max_real_pole": d.max_real_pole, "K": d.K}
+    if args.output:
+        from ..gainsfile import write_gains
+
+        write_gains(args.output, d, force=args.force,
+                    **{k: v for k, v in inputs.items() if v is not None})
+        out["output"] = str(args.output)
+    return out
