@@ -20,7 +20,7 @@ import scipy.linalg as sla
 from .errors import DesignError, OptionalDependencyError, ParameterError
 from .formation import validate_ids
 
-__all__ = ["MixedRing", "CooperativeDesign", "AccPerformance", "cooperative_gain",
+__all__ = ["MixedRing", "CooperativeDesign", "AccPerformance", "cooperative_gain", "acc_closed_loop",
            "acc_performance", "h2_norm_squared", "reduction"]
 
 _HURWITZ_TOL = 1e-9  # a reduced pole with real part above -tol is not called stable

@@ -1,0 +1,268 @@
+"""Formation-study commands: ``formation``, ``formation-grid``, ``submodularity``, ``poles``,
+``size-study`` (spec §6 and the linear studies of §9)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ._common import add_driver_args, add_json, driver_coefficients, float_list, value_range
+
+# the spec §9 grid, used when an axis is not given
+_SPEC_ALPHA = value_range("0.1:1.5:0.2")
+_SPEC_S_EQ = value_range("6:20:2")
+
+
+def register(sub):
+    p = sub.add_parser("formation", help="best and worst formation of k AVs (exhaustive or "
+                       "greedy)", description="Best and worst AV formation of --k AVs on a "
+                       "ring of --n vehicles, one representative per rotation class (J2: "
+                       "H2-optimal cooperative control; J1: ACC with --acc).")
+    _ring_args(p, k=True)
+    add_driver_args(p)
+    _objective_args(p)
+    p.add_argument("--method", choices=("auto", "exhaustive", "greedy"), default="auto",
+                   help="auto (default): exhaustive unless C(n-1,k-1) > 200000")
+    p.add_argument("--table", action="store_true", help="also list every class with its J")
+    add_json(p)
+    p.set_defaults(func=run_formation)
+
+    p = sub.add_parser("formation-grid", help="best/worst formation over an OVM (alpha, beta, "
+                       "s*) grid", description="Best and worst formation at every point of an "
+                       "OVM grid (default: the spec grid alpha, beta = 0.1:1.5:0.2, "
+                       "s* = 6:20:2), with class counts and shares.")
+    _ring_args(p, k=True)
+    add_driver_args(p, grid=True)
+    _objective_args(p)
+    _parallel_args(p)
+    p.add_argument("-o", "--output", default=None, help="write the grid to this HDF5 file")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    add_json(p)
+    p.set_defaults(func=run_grid)
+
+    p = sub.add_parser("submodularity", help="is J submodular? random chains and an "
+                       "exhaustive diminishing-returns check", description="Monte-Carlo "
+                       "chain test of diminishing returns (and with --exhaustive every pair "
+                       "A ⊆ B, n <= 14); a violation proves J is not submodular.")
+    _ring_args(p, k=False)
+    add_driver_args(p)
+    _objective_args(p)
+    p.add_argument("--chains", type=int, default=100, help="random chains (default 100; 0: "
+                   "skip the chain test)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the chains (default 0)")
+    p.add_argument("--exhaustive", action="store_true", help="check every pair A ⊆ B")
+    p.add_argument("--rtol", type=float, default=0.0, help="relative tolerance of a "
+                   "violation: Δ(e|B) − Δ(e|A) > rtol·max(|Δ(e|A)|, |Δ(e|B)|) (default 0)")
+    add_json(p)
+    p.set_defaults(func=run_submodularity)
+
+    p = sub.add_parser("poles", help="do the closed-loop poles depend on the formation?",
+                       description="Largest distance between the matched pole sets of any two "
+                       "rotation classes of --k AVs: the ACC loop (--acc) or the H2-optimal "
+                       "cooperative loop (--gamma, default).")
+    _ring_args(p, k=True)
+    add_driver_args(p)
+    p.add_argument("--acc", type=float_list(2, "--acc"), default=None, metavar="KS,KV",
+                   help="ACC gains: examine the noncooperative ACC loop")
+    p.add_argument("--gamma", type=float_list(3, "--gamma"), default=None, metavar="GS,GV,GU",
+                   help="cooperative weights (default 0.03,0.15,0.1)")
+    p.add_argument("--tol", type=float, default=1e-8, help="distance [1/s] below which the "
+                   "poles are called invariant (default 1e-8)")
+    add_json(p)
+    p.set_defaults(func=run_poles)
+
+    p = sub.add_parser("size-study", help="uniform vs platoon formation against the ring size",
+                       description="J of the uniform and the platoon formation for every ring "
+                       "size in --sizes and number of AVs in --k.")
+    p.add_argument("--k", type=_int_list, required=True, help="numbers of AVs, e.g. 2,4")
+    p.add_argument("--sizes", type=value_range, required=True,
+                   help="ring sizes start:stop:step (inclusive) or a list, e.g. 8:40:4")
+    add_driver_args(p)
+    _objective_args(p)
+    _parallel_args(p)
+    p.add_argument("-o", "--output", default=None, help="write the study to this HDF5 file")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    add_json(p)
+    p.set_defaults(func=run_size)
+
+
+def _int_list(text):
+    try:
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") \
+            from None
+
+
+def _ring_args(p, k):
+    p.add_argument("--n", type=int, required=True, help="number of vehicles on the ring")
+    if k:
+        p.add_argument("--k", type=int, required=True, help="number of AVs")
+
+
+def _objective_args(p):
+    p.add_argument("--objective", type=str.upper, choices=("J1", "J2"), default=None,
+                   help="J2: H2-optimal cooperative control (default); J1: ACC (needs --acc)")
+    p.add_argument("--acc", type=float_list(2, "--acc"), default=None, metavar="KS,KV",
+                   help="ACC gains ks,kv [1/s^2, 1/s] (implies --objective J1)")
+    p.add_argument("--gamma", type=float_list(None, "--gamma"), default=None,
+                   metavar="GS,GV[,GU]", help="weights gamma_s,gamma_v,gamma_u for J2 (default "
+                   "0.03,0.15,0.1) or gamma_s,gamma_v for J1 (default 0.01,0.05)")
+
+
+def _parallel_args(p):
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1; the "
+                   "result does not depend on it)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr "
+                   "(shown by default when stderr is a terminal)")
+
+
+def _objective(args):
+    """``{"objective", "gamma", "ks", "kv"}`` keyword arguments from the objective options."""
+    from ..errors import ParameterError
+
+    objective = args.objective or ("J1" if args.acc is not None else "J2")
+    if objective == "J1" and args.acc is None:
+        raise ParameterError("--objective J1 (ACC) needs the gains: --acc KS,KV")
+    if objective == "J2" and args.acc is not None:
+        raise ParameterError("--acc gives ACC gains, which only --objective J1 uses")
+    ks, kv = args.acc if args.acc is not None else (None, None)
+    return {"objective": objective, "gamma": args.gamma, "ks": ks, "kv": kv}
+
+
+def _progress(args):
+    return not args.no_progress and sys.stderr.isatty()
+
+
+def _describe(f):
+    d = f.describe()
+    d["alpha"] = [d.pop("alpha1"), d.pop("alpha2"), d.pop("alpha3")]
+    return d
+
+
+def run_formation(args):
+    from ..studies import SetFunction, optimal_for
+
+    coeffs, _ = driver_coefficients(args)
+    f = SetFunction(args.n, *coeffs, **_objective(args))
+    r = optimal_for(f, args.k, method=args.method)
+    out = {**_describe(f), "k": r.k, "method": r.method, "n_classes": r.n_classes,
+           "n_evaluated": r.n_evaluated, "best": r.best.as_dict(), "worst": r.worst.as_dict()}
+    if args.table:
+        from ..formation import classify
+
+        if args.json:
+            out["table"] = [{"avs": list(c), "class": classify(f.n, c), "J": J}
+                            for c, J in r.table]
+        else:  # one row per class
+            out["table"] = [[",".join(map(str, c)), classify(f.n, c), J] for c, J in r.table]
+    return out
+
+
+def run_grid(args):
+    from ..errors import ParameterError
+    from ..grid import formation_grid, write_formation_grid
+
+    if args.hdv not in (None, "ovm"):
+        raise ParameterError("formation-grid sweeps the OVM; --hdv must be ovm")
+    stray = [flag for flag, key in (("--idm-a", "idm_a"), ("--idm-b", "idm_b"), ("--v0", "v0"),
+                                    ("--s0", "s0"), ("--headway", "headway"),
+                                    ("--delta", "delta"))
+             if getattr(args, key) is not None]
+    if stray:
+        raise ParameterError(f"{stray[0]} is not an OVM parameter")
+    if args.v_eq is not None:
+        raise ParameterError("formation-grid sweeps the equilibrium spacing: give --s-eq, "
+                             "not --v-eq")
+    ovm = {"v_max": args.v_max, "s_st": args.s_st, "s_go": args.s_go}
+    ovm = {k: v for k, v in ovm.items() if v is not None}
+    g = formation_grid(args.n, args.k, args.alpha or _SPEC_ALPHA, args.beta or _SPEC_ALPHA,
+                       args.s_eq or _SPEC_S_EQ, workers=args.workers, progress=_progress(args),
+                       **_objective(args), **ovm)
+    if args.output:
+        write_formation_grid(args.output, g, force=args.force)
+    inputs = dict(g.inputs)
+    out = {**inputs, "alpha": g.alpha, "beta": g.beta, "s_eq": g.s_eq,
+           "points": int(g.xi.size), "n_classes": len(g.classes),
+           "best_counts": g.kind_counts("best"), "best_shares": g.kind_shares("best"),
+           "worst_counts": g.kind_counts("worst"), "worst_shares": g.kind_shares("worst"),
+           "xi_min": float(g.xi.min()), "xi_max": float(g.xi.max()),
+           "string_stable_share": float((g.xi >= 0).mean())}
+    if args.output:
+        out["output"] = str(args.output)
+    return out
+
+
+def run_submodularity(args):
+    from ..errors import ParameterError
+    from ..studies import SetFunction
+    from ..submodular import EXHAUSTIVE_MAX_N, chain_test, diminishing_returns
+
+    if args.chains < 0:
+        raise ParameterError(f"--chains must be >= 0, got {args.chains}")
+    if args.chains == 0 and not args.exhaustive:
+        raise ParameterError("nothing to do: --chains 0 without --exhaustive")
+    coeffs, _ = driver_coefficients(args)
+    f = SetFunction(args.n, *coeffs, **_objective(args))
+    if args.exhaustive and f.n > EXHAUSTIVE_MAX_N:  # before spending time on the chains
+        diminishing_returns(f, rtol=args.rtol)  # raises the FormationError
+    out = {**_describe(f), "rtol": args.rtol}
+    violated = False
+    if args.chains:
+        c = chain_test(f, args.chains, seed=args.seed, rtol=args.rtol)
+        violated |= c.violated
+        out["chains"] = {"n_chains": args.chains, "seed": args.seed, "violated": c.violated,
+                         "n_violations": c.n_violations, "max_excess": c.max_excess,
+                         "max_excess_relative": c.max_excess_relative,
+                         "max_relative": c.max_relative, "n_skipped": c.n_skipped,
+                         "first_violation": _violation(c.first_violation)}
+    if args.exhaustive:
+        d = diminishing_returns(f, rtol=args.rtol)
+        violated |= not d.holds
+        out["exhaustive"] = {"holds": d.holds, "n_pairs": d.n_pairs,
+                             "n_violations": d.n_violations, "n_skipped": d.n_skipped,
+                             "max_excess": d.max_excess,
+                             "max_excess_relative": d.max_excess_relative,
+                             "max_relative": d.max_relative,
+                             "empty_set_included": d.empty_set_included,
+                             "empty_set_note": d.empty_set_note,
+                             "counterexample": _violation(d.counterexample)}
+    out["verdict"] = ("not submodular (violation found)" if violated
+                      else "no violation found")
+    return out
+
+
+def _violation(v):
+    return None if v is None else v.as_dict()
+
+
+def run_poles(args):
+    from ..errors import ParameterError
+    from ..studies import pole_invariance
+
+    if args.acc is not None and args.gamma is not None:
+        raise ParameterError("give --acc (ACC loop) or --gamma (cooperative loop), not both")
+    coeffs, _ = driver_coefficients(args)
+    if args.acc is not None:
+        r = pole_invariance(args.n, args.k, *coeffs, loop="acc", ks=args.acc[0], kv=args.acc[1])
+    else:
+        r = pole_invariance(args.n, args.k, *coeffs, loop="cooperative", gamma=args.gamma)
+    return {**_describe(r.function), "k": args.k, "loop": r.loop, "n_classes": r.n_classes,
+            "max_distance": r.max_distance, "pair": [list(p.avs) for p in r.pair],
+            "tol": args.tol, "invariant": r.max_distance <= args.tol}
+
+
+def run_size(args):
+    from ..grid import size_study, write_size_study
+
+    coeffs, inputs = driver_coefficients(args)
+    s = size_study(args.k, args.sizes, *coeffs, workers=args.workers, progress=_progress(args),
+                   **_objective(args))
+    if args.output:
+        write_size_study(args.output, s, force=args.force, **inputs)
+    out = {**s.inputs, "k": s.k_values, "sizes": s.sizes, "J_uniform": s.J_uniform,
+           "J_platoon": s.J_platoon, "uniform_better": s.uniform_better}
+    out["alpha"] = [out.pop("alpha1"), out.pop("alpha2"), out.pop("alpha3")]
+    if args.output:
+        out["output"] = str(args.output)
+    return out
