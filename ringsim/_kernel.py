@@ -109,7 +109,9 @@ def simulate_kernel(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gai
         v_max [m/s], s_st [m], s_go [m], unused. IDM: a [m/s^2], b [m/s^2], v0 [m/s], s0 [m],
         T [s], delta [-].
     role : ndarray, (n,) int8
-        0 = HDV, 1 = AV. Must be 1 exactly at the indices in ``av_index``.
+        0 = HDV, 1 = AV. An ``av_index`` entry may have role 0 (a human-driven AV: ``ctrl`` 1,
+        zero ``acc_gain``, tau 0): it follows the HDV law of its ``hdv_par`` row and its
+        applied acceleration still enters the ``gamma_u`` term of the cost.
     av_index : ndarray, (k,) int64
         Indices of the AVs in increasing order (``k`` may be 0).
     ctrl : int

@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .errors import ParameterError
 
@@ -262,6 +261,8 @@ class IDM(_Model):
                                                for f in fields(self)))
         par = {f.name: np.broadcast_to(getattr(self, f.name), shape) for f in fields(self)}
         ss = np.broadcast_to(s, shape)
+        from scipy.optimize import brentq  # lazy: scipy.optimize costs 0.3 s of CLI start-up
+
         out = np.empty(shape)
         for idx in np.ndindex(shape):
             p = {k: float(x[idx]) for k, x in par.items()}
