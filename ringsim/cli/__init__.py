@@ -8,9 +8,14 @@ Heavy modules are imported inside the commands so ``ringsim --help`` stays fast.
 
 from __future__ import annotations
 
-import argparse
 import importlib
+import os
 import sys
+
+# The CLI solves small dense problems (n ≤ a few hundred): threaded BLAS only adds contention
+# (a 79 × 79 Riccati solve took 1.8 s threaded vs 0.05 s single-threaded on a busy machine).
+# Set before numpy is first imported; an explicit user setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from ..errors import RingsimError
 from ._common import OneLineParser, emit

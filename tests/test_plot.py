@@ -1,0 +1,119 @@
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np
+import pytest
+from matplotlib.collections import LineCollection, PathCollection, QuadMesh
+
+from ringsim import plot
+from ringsim.errors import ParameterError
+from ringsim.formation import platoon, uniform
+from ringsim.linear import MixedRing, acc_performance, cooperative_gain
+from ringsim.scenario import scenario_from_dict
+from ringsim.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def small_run():
+    sc = scenario_from_dict({
+        "ring": {"vehicles": 12},
+        "av": {"ids": [3, 9], "controller": "h2"},
+        "perturbation": [{"vehicle": 1, "start": 2.0, "duration": 1.0, "accel": -3.0}],
+        "integrator": {"horizon": 20.0, "log_interval": 0.1},
+    })
+    return simulate(sc)
+
+
+def _labels(ax):
+    return ax.get_xlabel(), ax.get_ylabel()
+
+
+def test_trajectories_figure(small_run, tmp_path):
+    fig = plot.trajectories(small_run)
+    ts, vp = fig.axes[0], fig.axes[1]
+    assert _labels(ts) == ("time [s]", "position on the ring [m]")
+    assert _labels(vp) == ("time [s]", "speed [m/s]")
+    # time-space: one collection of HDV segments coloured by speed, one of AV segments
+    lcs = [c for c in ts.collections if isinstance(c, LineCollection)]
+    assert len(lcs) == 2
+    assert lcs[0].get_array() is not None and lcs[0].get_array().size > 0
+    # one line per vehicle plus the legend proxy
+    assert len(vp.lines) == small_run.n + 1
+    assert any(fig.axes[2].get_ylabel() == "speed [m/s]" for _ in [0])  # the colour bar
+    assert "formation" in fig._suptitle.get_text()
+    path = plot.save(fig, tmp_path / "traj.pdf")
+    assert path.stat().st_size > 1000
+
+
+def test_velocity_profiles_marks_braking(small_run):
+    fig = plot.velocity_profiles(small_run)
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == ["AVs", "HDVs", "braking (vehicle 1)"]
+    assert len(ax.patches) == 1
+    x0, x1 = ax.patches[0].get_x(), ax.patches[0].get_x() + ax.patches[0].get_width()
+    assert (x0, x1) == pytest.approx((2.0, 3.0))
+
+
+def test_ring_snapshot_and_animation(small_run, tmp_path):
+    fig = plot.ring_snapshot(small_run, time=2.5)
+    ax = fig.axes[0]
+    scat = [c for c in ax.collections if isinstance(c, PathCollection)]
+    assert [len(c.get_offsets()) for c in scat] == [10, 2]
+    assert ax.get_title() == "t = 2.5 s"
+    assert plot.save(fig, tmp_path / "ring.png").stat().st_size > 1000
+    out = plot.animate_ring(small_run, tmp_path / "ring.gif", every=40)
+    assert out.stat().st_size > 1000
+    with pytest.raises(ParameterError, match="must end in .gif or .mp4"):
+        plot.animate_ring(small_run, tmp_path / "ring.avi")
+
+
+def test_save_rejects_unknown_format(small_run, tmp_path):
+    with pytest.raises(ParameterError, match=r"\.png, \.pdf or \.svg"):
+        plot.save(plot.velocity_profiles(small_run), tmp_path / "x.jpg")
+
+
+def test_pole_map_and_size_study(tmp_path):
+    ds = [cooperative_gain(MixedRing(8, f.avs, 0.94, 1.5, 0.9)) for f in (platoon(8, 2),
+                                                                          uniform(8, 2))]
+    fig = plot.pole_map(ds)
+    ax = fig.axes[0]
+    assert _labels(ax) == ("real part [1/s]", "imaginary part [rad/s]")
+    assert len(ax.collections) == 2
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["platoon {1,2}",
+                                                                     "uniform {1,5}"]
+    assert sum(len(c.get_offsets()) for c in ax.collections) == 2 * 15
+    from ringsim.grid import size_study
+
+    st = size_study([2], [8, 12], 0.94, 1.5, 0.9)
+    fig = plot.size_study(st)
+    assert len(fig.axes[0].lines) == 2
+    np.testing.assert_allclose(fig.axes[0].lines[0].get_ydata(), st.J_uniform[0])
+    assert plot.save(fig, tmp_path / "size.svg").stat().st_size > 1000
+
+
+def test_marginal_gains_circles_first_violation():
+    from ringsim.studies import SetFunction
+    from ringsim.submodular import chain_test
+
+    f = SetFunction(8, 0.5, 2.5, 0.5, objective="J2", gamma=(0.01, 0.05, 0.1))
+    test = chain_test(f, n_chains=4, seed=2)
+    fig = plot.marginal_gains(test)
+    ax = fig.axes[0]
+    assert len(ax.lines) == 4
+    np.testing.assert_allclose(ax.lines[0].get_ydata(), test.gains[0])
+    assert (test.first_violation is not None) == (ax.get_legend() is not None)
+
+
+def test_grid_classes_panels():
+    from ringsim.grid import formation_grid
+
+    g = formation_grid(8, 2, [0.3, 0.9], [0.5, 1.5], [10.0, 20.0])
+    fig = plot.grid_classes(g)
+    panels = [a for a in fig.axes if a.collections and isinstance(a.collections[0], QuadMesh)]
+    assert len(panels) == 4  # best/worst × 2 spacings
+    assert panels[0].get_title() == "s* = 10 m"
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    counts = g.kind_counts("best")
+    assert legend[0].startswith(f"uniform: best {counts['uniform']}")
