@@ -333,34 +333,38 @@ def _stages(progress):
     return stage
 
 
-def simulate(scenario, gains=None, progress=False):
-    """Simulate a scenario with the nonlinear ring model.
 
-    Parameters
-    ----------
-    scenario : Scenario
-    gains : CooperativeDesign, Gains or ndarray (k, 2n), optional
-        Gain to use instead of designing it (``"h2"``) or reading it (``"file"``); must match
-        the formation.
-    progress : bool
-        Show the stages (equilibrium, controller, integration, metrics) on stderr.
+@dataclass(frozen=True, eq=False)
+class _Prepared:
+    """Kernel arguments of a scenario plus what :func:`simulate` needs to build the Run."""
 
-    Returns
-    -------
-    Run
-        A collision is recorded (``run.collided``, ``run.events``), not raised.
+    args: tuple
+    equilibrium: Equilibrium
+    is_av: np.ndarray
+    human: bool
+    ctrl: int
+    K: np.ndarray
+    acc_gain: np.ndarray
+    params: dict
+    tau: np.ndarray
+    logs: list
+    log_u: np.ndarray
+    eb_steps: np.ndarray
+    events: np.ndarray
+    out: np.ndarray
+    n_log: int
 
-    Raises
-    ------
-    SimulationError
-        The state became non-finite (names the step, time and vehicle id).
+
+def prepare_kernel(scenario, gains=None, stage=None):
+    """Validate, draw, solve the equilibrium, design the controller and allocate the outputs.
+
+    Returns the private ``_Prepared`` record whose ``args`` are the positional arguments of
+    :func:`ringsim._kernel.simulate_kernel` (the benchmark feeds the same tuple to the NumPy
+    baseline); :func:`simulate` is ``prepare_kernel`` + the kernel + the metrics.
     """
     if not isinstance(scenario, Scenario):
         raise ParameterError(f"scenario must be a Scenario, got {type(scenario).__name__}")
-    from ._kernel import STATUS_NONFINITE, simulate_kernel
-    from .metrics import summarise
-
-    stage = _stages(progress)
+    stage = stage or _stages(False)
     stage("equilibrium")
     n, k, av, lim, it = scenario.n, scenario.k, scenario.av, scenario.limits, scenario.integrator
     population = draw_population(scenario)
@@ -397,14 +401,52 @@ def simulate(scenario, gains=None, progress=False):
     events = np.zeros((_MAX_EVENTS, 3), dtype=np.int64)
     out = np.zeros(8)
 
-    stage("integration")
     gs, gv, gu = av.gamma
-    simulate_kernel(p, v, a, float(eq.length), 0 if scenario.hdv.model == "ovm" else 1, table,
-                    role, av_index, ctrl, K, acc_gain, scenario.delay_steps, tau, eq.s_eq,
-                    float(eq.v_eq), lim.a_min, lim.a_max, lim.v_max, lim.emergency_braking,
-                    lim.saturate_commands, *_perturbation_arrays(scenario), dt,
-                    n_steps, 0 if it.scheme == "ballistic" else 1, log_every,
-                    it.stop_on_collision, gs, gv, gu, *logs, log_u, eb_steps, events, out)
+    args = (p, v, a, float(eq.length), 0 if scenario.hdv.model == "ovm" else 1, table, role,
+            av_index, ctrl, K, acc_gain, scenario.delay_steps, tau, eq.s_eq, float(eq.v_eq),
+            lim.a_min, lim.a_max, lim.v_max, lim.emergency_braking, lim.saturate_commands,
+            *_perturbation_arrays(scenario), dt, n_steps, 0 if it.scheme == "ballistic" else 1,
+            log_every, it.stop_on_collision, gs, gv, gu, *logs, log_u, eb_steps, events, out)
+    return _Prepared(args=args, equilibrium=eq, is_av=is_av, human=human, ctrl=ctrl, K=K,
+                     acc_gain=acc_gain, params=params, tau=tau, logs=logs, log_u=log_u,
+                     eb_steps=eb_steps, events=events, out=out, n_log=n_log)
+
+
+def simulate(scenario, gains=None, progress=False):
+    """Simulate a scenario with the nonlinear ring model.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    gains : CooperativeDesign, Gains or ndarray (k, 2n), optional
+        Gain to use instead of designing it (``"h2"``) or reading it (``"file"``); must match
+        the formation.
+    progress : bool
+        Show the stages (equilibrium, controller, integration, metrics) on stderr.
+
+    Returns
+    -------
+    Run
+        A collision is recorded (``run.collided``, ``run.events``), not raised.
+
+    Raises
+    ------
+    SimulationError
+        The state became non-finite (names the step, time and vehicle id).
+    """
+    from ._kernel import STATUS_NONFINITE, simulate_kernel
+    from .metrics import summarise
+
+    stage = _stages(progress)
+    prep = prepare_kernel(scenario, gains, stage)
+    stage("integration")
+    simulate_kernel(*prep.args)
+    n, k, av, it = scenario.n, scenario.k, scenario.av, scenario.integrator
+    eq, is_av, human, ctrl = prep.equilibrium, prep.is_av, prep.human, prep.ctrl
+    K, acc_gain, params, tau = prep.K, prep.acc_gain, prep.params, prep.tau
+    logs, log_u, eb_steps, events, out = prep.logs, prep.log_u, prep.eb_steps, prep.events, \
+        prep.out
+    dt, log_every, n_log = it.dt, it.log_every, prep.n_log
     if int(out[1]) == STATUS_NONFINITE:
         step = int(out[2])
         raise SimulationError(f"the state became non-finite at step {step} (t = "
