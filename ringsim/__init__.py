@@ -28,6 +28,9 @@ _EXPORTS = {
     "simulate": ["Run", "simulate", "design_gain"],
     "metrics": ["settling_time", "lq_cost"],
     "runfile": ["write_run", "read_run", "run_metrics"],
+    "sweep": ["Sweep", "load_sweep"],
+    "sweeprun": ["run_sweep"],
+    "sweepfile": ["read_sweep", "sweep_table"],
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 

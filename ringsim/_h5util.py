@@ -38,9 +38,14 @@ def atomic_h5(path, force=False):
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would make results private to the user
     try:
         with h5py.File(tmp, "w") as f:
             yield f
+        with open(tmp, "rb") as fh:  # on disk before the rename makes it visible
+            os.fsync(fh.fileno())
         if path.exists() and not force:  # appeared while we were writing
             raise ResultFileError(f"{path} appeared while writing; not overwritten")
         os.replace(tmp, path)

@@ -19,7 +19,7 @@ from .errors import ParameterError
 
 __all__ = ["time_space_diagram", "velocity_profiles", "trajectories", "ring_snapshot",
            "animate_ring", "sweep_comparison", "pole_map", "marginal_gains", "grid_classes",
-           "size_study", "save", "PALETTE"]
+           "size_study", "save", "sweep_table_for_plot", "sweep_figures", "PALETTE"]
 
 #: Okabe–Ito colours (colour-blind safe), in the order used for series.
 PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442",
@@ -266,7 +266,8 @@ def sweep_comparison(table, avs=None, x="perturbed_vehicle", group="formation",
             colour = FORMATION_COLOURS.get(name, PALETTE[(j + 2) % 7])
             ax.plot(cols[x][sel][order], cols[metric][sel][order].astype(float), marker="o",
                     ms=2.5, color=colour, label=name)
-        ax.set_xlabel("perturbed vehicle id")
+        ax.set_xlabel("perturbed vehicle id" if x in ("perturbed_vehicle",
+                                                       "perturbation.1.vehicle") else x)
         ax.set_ylabel(labels.get(metric, metric))
         if avs:
             lo = ax.get_ylim()[0]
@@ -277,7 +278,8 @@ def sweep_comparison(table, avs=None, x="perturbed_vehicle", group="formation",
                         ms=7 if j else 4, color=colour, clip_on=False,
                         label=f"AVs ({name})")
         _style(ax)
-    axes[0][0].legend(frameon=False, ncols=2)
+    handles, labels_ = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels_, loc="outside upper center", ncols=len(labels_), frameon=False)
     return fig
 
 
@@ -406,3 +408,69 @@ def size_study(study, ax=None):
     ax.legend(frameon=False, ncols=2)
     _style(ax)
     return fig
+
+
+def _sweep_layout(data):
+    """``(x column, group column)`` of a sweep: the summary's comparison axes, else the axes."""
+    s = data.summary or {}
+    group = s.get("group_by") or (data.axes[0] if len(data.axes) > 1 else None)
+    over = [a for a in (s.get("compare_over") or data.axes) if a != group]
+    if not over:
+        raise ParameterError(f"sweep {data.path} has no axis to plot against (axes "
+                             f"{list(data.axes)})")
+    return over[0], group
+
+
+def sweep_table_for_plot(data):
+    """``(table, avs, x)`` for :func:`sweep_comparison` from a :class:`SweepData`.
+
+    ``table`` maps the swept column ``x``, ``formation`` and the metric names to columns (a
+    sweep without a formation axis is one group named after its formation kind); ``avs`` maps
+    each group to its AV ids.
+    """
+    x, group = _sweep_layout(data)
+    cols = data.columns
+    names = (np.asarray(cols[group]).astype(str) if group else
+             np.asarray(cols["formation_kind"]).astype(str))
+    table = {x: np.asarray(cols[x]), "formation": names}
+    for m in ("settling_time", "lq_cost", "min_spacing", "min_speed"):
+        table[m] = np.asarray(cols[m], dtype=float)
+    avs = {}
+    for name, ids in zip(names, cols["avs"]):
+        avs.setdefault(str(name), [int(i) for i in str(ids).split(",") if i])
+    return table, avs, x
+
+
+def sweep_figures(sweep, sweep_file, out_dir, force=False):
+    """Write the figures of a finished sweep into ``out_dir``; returns ``[(path, caption)]``.
+
+    The comparison of every formation against the swept axis, and the trajectories (with their
+    run files) of the first point of each formation, simulated again from the sweep
+    definition — the runs are deterministic, so they are the runs of the table.
+    """
+    from ._h5util import check_writable
+    from .runfile import write_run
+    from .simulate import simulate
+    from .sweepfile import read_sweep
+
+    out_dir = Path(out_dir)
+    data = read_sweep(sweep_file)
+    table, avs, x = sweep_table_for_plot(data)
+    written = []
+    path = check_writable(out_dir / "comparison.png", force)
+    save(sweep_comparison(table, avs=avs, x=x), path)
+    group = _sweep_layout(data)[1]
+    written.append((path, f"Settling time and LQ cost against {x}, "
+                          f"{' vs '.join(avs)}; markers along the axis: AV positions"))
+    first = {}
+    for point in sweep.points:
+        name = str(dict(point.coords)[group]) if group else "run"
+        first.setdefault(name, point)
+    for name, point in first.items():
+        run = simulate(point.scenario)
+        safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
+        write_run(out_dir / f"run_{safe}.h5", run, force=force)
+        path = check_writable(out_dir / f"trajectories_{safe}.png", force)
+        save(trajectories(run), path)
+        written.append((path, f"Time–space diagram and speeds, {name} ({point.label})"))
+    return written

@@ -2,6 +2,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from matplotlib.collections import LineCollection, PathCollection, QuadMesh
@@ -117,3 +119,61 @@ def test_grid_classes_panels():
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
     counts = g.kind_counts("best")
     assert legend[0].startswith(f"uniform: best {counts['uniform']}")
+
+
+def test_sweep_plot_main_job(tmp_path, cli, monkeypatch):
+    """`ringsim sweep … --plot` writes the sweep file and its figures into one folder."""
+    base = tmp_path / "base.toml"
+    base.write_text("""
+[ring]
+vehicles = 10
+[av]
+formation = "uniform"
+count = 2
+[[perturbation]]
+vehicle = 1
+start = 2.0
+duration = 1.0
+accel = -3.0
+[integrator]
+horizon = 30.0
+""")
+    sweep = tmp_path / "mini.toml"
+    sweep.write_text("""
+base = "base.toml"
+[axes]
+formation = ["uniform", "platoon"]
+"perturbation.1.vehicle" = "1..3"
+[variants.formation.uniform]
+"av.formation" = "uniform"
+[variants.formation.platoon]
+"av.formation" = "platoon"
+""")
+    monkeypatch.chdir(tmp_path)
+    code, out, err = cli("sweep", sweep, "--plot", "--workers", 1, "--json")
+    assert code == 0, err
+    import json
+
+    data = json.loads(out)
+    folder = tmp_path / "mini"
+    assert Path(data["output"]).resolve() == (folder / "mini.h5").resolve()
+    names = sorted(Path(p).name for p in data["figures"])
+    assert names == ["comparison.png", "trajectories_platoon.png", "trajectories_uniform.png"]
+    for name in names:
+        assert (folder / name).stat().st_size > 5000
+    # the re-simulated run of a formation is the run of the table
+    from ringsim.runfile import read_run
+    from ringsim.sweepfile import read_sweep
+
+    d = read_sweep(folder / "mini.h5")
+    r = read_run(folder / "run_platoon.h5")
+    row = [i for i, (f, v) in enumerate(zip(d.columns["formation"],
+                                            d.columns["perturbation.1.vehicle"]))
+           if f == "platoon" and v == 1][0]
+    assert r.metrics["lq_cost"] == d.columns["lq_cost"][row]
+    fig = plot.sweep_comparison(*plot.sweep_table_for_plot(d)[:2],
+                                x=plot.sweep_table_for_plot(d)[2])
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "perturbed vehicle id" and ax.get_ylabel() == "settling time [s]"
+    assert len(ax.lines) == 4  # two formations + two AV marker rows
+    np.testing.assert_array_equal(ax.lines[0].get_xdata(), [1, 2, 3])

@@ -46,6 +46,10 @@ def register(sub):
                        help="overwrite a finished sweep file / discard an interrupted one")
     p.add_argument("--save-trajectories", action="store_true",
                    help="store position and velocity of every run under runs/<run_id>/")
+    p.add_argument("--plot", action="store_true",
+                   help="also draw the figures (comparison against the swept axis, "
+                        "trajectories of one run per formation) next to the sweep file; "
+                        "without -o everything goes into the folder SWEEP/")
     add_json(p)
     p.set_defaults(func=run)
 
@@ -55,7 +59,8 @@ def run(args):
     from ..sweeprun import format_summary, run_sweep
 
     sweep = load_sweep(args.sweep)
-    output = args.output or Path(args.sweep).with_suffix(".h5").name
+    stem = Path(args.sweep).stem
+    output = args.output or (Path(stem) / f"{stem}.h5" if args.plot else f"{stem}.h5")
     try:
         r = run_sweep(sweep, output, workers=args.workers, scheduler=args.scheduler,
                       dask_local=args.dask_local, resume=args.resume, force=args.force,
@@ -73,6 +78,11 @@ def run(args):
            "wall_time": r.wall_time,
            "runs_per_s": r.ran / r.wall_time if r.ran and r.wall_time > 0 else None,
            "summary": r.summary}
+    if args.plot:
+        from ..plot import sweep_figures
+
+        figures = sweep_figures(sweep, r.path, Path(r.path).parent, force=True)
+        out["figures"] = [str(p) for p, _ in figures]
     if not args.json:
         out["summary"] = "\n" + format_summary(r.summary)
     return out

@@ -1,0 +1,97 @@
+"""``ringsim plot KIND FILE``: the paper figures from run, sweep, grid and size-study files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ._common import add_json, driver_coefficients, add_driver_args, float_list
+
+_KINDS = ("trajectories", "ring", "sweep", "grid", "size", "poles")
+
+
+def register(sub):
+    p = sub.add_parser("plot", help="figures from result files (PNG; PDF/SVG by extension)",
+                       description="Draw a figure from a result file: trajectories/ring of a "
+                                   "run file, sweep comparison of a sweep file, class map of a "
+                                   "formation-grid file, J2 against n of a size-study file; "
+                                   "'poles' computes the pole map of the platoon and uniform "
+                                   "formations from driver options.")
+    p.add_argument("kind", choices=_KINDS, help="which figure")
+    p.add_argument("file", nargs="?", default=None, help="result file (not for 'poles')")
+    p.add_argument("-o", "--output", default=None,
+                   help="figure file (.png, .pdf, .svg; default FILE-KIND.png)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing figure")
+    p.add_argument("--time", type=float, default=None, help="ring: snapshot time [s]")
+    p.add_argument("--animate", default=None, metavar="MOVIE",
+                   help="ring: also write an animation (.gif with Pillow, .mp4 with ffmpeg)")
+    p.add_argument("--n", type=int, default=12, help="poles: ring size (default 12)")
+    p.add_argument("--k", type=int, default=3, help="poles: number of AVs (default 3)")
+    p.add_argument("--acc", type=float_list(2, "--acc"), default=None, metavar="KS,KV",
+                   help="poles: ACC loop instead of the cooperative H2 loop")
+    p.add_argument("--gamma", type=float_list(None, "--gamma"), default=None,
+                   help="poles: weights of the H2 design (default 0.03,0.15,0.1)")
+    add_driver_args(p)
+    add_json(p)
+    p.set_defaults(func=run)
+
+
+def _output(args, default_stem):
+    from .._h5util import check_writable
+
+    path = Path(args.output) if args.output else Path(f"{default_stem}-{args.kind}.png")
+    return check_writable(path, args.force)
+
+
+def run(args):
+    from .. import plot
+    from ..errors import ParameterError
+
+    if args.kind != "poles" and args.file is None:
+        raise ParameterError(f"'ringsim plot {args.kind}' needs a result FILE")
+    stem = str(Path(args.file).with_suffix("")) if args.file else "poles"
+    out = _output(args, stem)
+    written = {}
+    if args.kind in ("trajectories", "ring"):
+        from ..runfile import read_run
+
+        run_ = read_run(args.file)
+        fig = plot.trajectories(run_) if args.kind == "trajectories" else \
+            plot.ring_snapshot(run_, time=args.time)
+        if args.animate:
+            from .._h5util import check_writable
+
+            check_writable(args.animate, args.force)
+            written["animation"] = str(plot.animate_ring(run_, args.animate))
+    elif args.kind == "sweep":
+        from ..sweepfile import read_sweep
+
+        table, avs, x = plot.sweep_table_for_plot(read_sweep(args.file))
+        fig = plot.sweep_comparison(table, avs=avs, x=x)
+    elif args.kind == "grid":
+        from ..grid import read_formation_grid
+
+        fig = plot.grid_classes(read_formation_grid(args.file))
+    elif args.kind == "size":
+        from ..grid import read_size_study
+
+        fig = plot.size_study(read_size_study(args.file))
+    else:
+        fig = _poles_figure(args)
+    written["figure"] = str(plot.save(fig, out))
+    return written
+
+
+def _poles_figure(args):
+    from .. import plot
+    from ..formation import platoon, uniform
+    from ..linear import MixedRing, acc_performance, cooperative_gain
+
+    coeffs, _ = driver_coefficients(args)
+    results = []
+    for f in (platoon(args.n, args.k), uniform(args.n, args.k)):
+        ring = MixedRing(args.n, f.avs, *coeffs)
+        if args.acc:
+            results.append(acc_performance(ring, *args.acc))
+        else:
+            results.append(cooperative_gain(ring, args.gamma or (0.03, 0.15, 0.1)))
+    return plot.pole_map(results)
