@@ -8,7 +8,10 @@ so the output does not depend on ``workers`` or on completion order.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import multiprocessing
+import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +58,29 @@ def _check_workers(workers):
     return int(workers)
 
 
+_BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded_blas():
+    """Environment for spawned workers: one BLAS thread each.
+
+    The tasks are many small dense solves; with every worker running a multi-threaded BLAS
+    the threads outnumber the cores and spin against each other (a grid ran several times
+    slower than serial).  Spawned children read these variables when they import numpy.
+    """
+    saved = {k: os.environ.get(k) for k in _BLAS_THREAD_VARS}
+    os.environ.update({k: "1" for k in _BLAS_THREAD_VARS})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def _run_tasks(func, tasks, workers, progress, desc):
     """``[func(*t) for t in tasks]``, in parallel if ``workers > 1``, results in task order."""
     out = [None] * len(tasks)
@@ -64,7 +90,9 @@ def _run_tasks(func, tasks, workers, progress, desc):
                 out[i] = func(*t)
                 bar.update()
         else:
-            with ProcessPoolExecutor(max_workers=min(workers, len(tasks))) as ex:
+            ctx = multiprocessing.get_context("spawn")
+            with _single_threaded_blas(), ProcessPoolExecutor(
+                    max_workers=min(workers, len(tasks)), mp_context=ctx) as ex:
                 futures = {ex.submit(func, *t): i for i, t in enumerate(tasks)}
                 for fut in as_completed(futures):
                     out[futures[fut]] = fut.result()

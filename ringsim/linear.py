@@ -17,7 +17,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.linalg as sla
 
-from .errors import DesignError, OptionalDependencyError, ParameterError
+from .errors import DesignError, ParameterError
 from .formation import validate_ids
 
 __all__ = ["MixedRing", "CooperativeDesign", "AccPerformance", "cooperative_gain", "acc_closed_loop",

@@ -39,14 +39,14 @@ Setting ``av.ids`` drops ``av.formation/count/start`` from the file and vice ver
 
 from __future__ import annotations
 
-import copy
-import json
-import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from .errors import FormationError, ParameterError, ScenarioError
+from ._validate import (_Section, _convert, _flag, _int, _integer, _num, _number, _steps,
+                        _type_name, _word)
+from .overrides import apply_overrides, toml_value
 
 __all__ = ["Scenario", "RingConfig", "HdvConfig", "AvConfig", "LimitsConfig",
            "PerturbationConfig", "IntegratorConfig", "MetricsConfig", "load_scenario",
@@ -65,106 +65,6 @@ PARAM_UNITS = {"alpha": "1/s", "beta": "1/s", "v_max": "m/s", "s_st": "m", "s_go
 _CONTROLLERS = ("h2", "acc", "human", "file")
 _FORMATIONS = ("uniform", "platoon")
 _SCHEMES = ("ballistic", "euler")
-# A time is a whole number of steps when time/dt is this close to an integer (relative):
-# 0.2 / 0.01 is 20.000000000000004 in floating point.
-_STEP_RTOL = 1e-6
-
-
-# -- value checks (each names the dotted key) ---------------------------------------------
-
-def _type_name(value):
-    return {bool: "boolean", int: "integer", float: "number", str: "string", list: "array",
-            tuple: "array", dict: "table"}.get(type(value), type(value).__name__)
-
-
-_SIGN = {"positive": (lambda x: x > 0, "> 0"), "nonneg": (lambda x: x >= 0, ">= 0"),
-         "negative": (lambda x: x < 0, "< 0"), None: (lambda x: True, "")}
-
-
-def _number(key, value, unit, check=None):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{key} must be a number [{unit}], got {_type_name(value)} "
-                            f"{value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ScenarioError(f"{key} must be finite, got {value!r}")
-    ok, text = _SIGN[check]
-    if not ok(value):
-        raise ScenarioError(f"{key} must be {text} [{unit}], got {value:g}")
-    return value
-
-
-def _integer(key, value, minimum=None):
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ScenarioError(f"{key} must be an integer, got {_type_name(value)} {value!r}")
-    if minimum is not None and value < minimum:
-        raise ScenarioError(f"{key} must be >= {minimum}, got {value}")
-    return int(value)
-
-
-def _steps(key, value, dt):
-    """``value / dt`` as an int, or a ScenarioError if it is not a whole number of steps."""
-    ratio = value / dt
-    steps = round(ratio)
-    if abs(ratio - steps) > _STEP_RTOL * max(1.0, abs(ratio)):
-        raise ScenarioError(f"{key} = {value:g} s is not a whole number of integrator steps "
-                            f"(integrator.dt = {dt:g} s)")
-    return int(steps)
-
-
-def _num(default, unit, check=None):
-    return field(default=default, metadata={"kind": "number", "unit": unit, "check": check})
-
-
-def _int(default, minimum=None):
-    return field(default=default, metadata={"kind": "integer", "minimum": minimum})
-
-
-def _flag(default):
-    return field(default=default, metadata={"kind": "boolean"})
-
-
-def _word(default, choices):
-    return field(default=default, metadata={"kind": "choice", "choices": choices})
-
-
-def _convert(key, value, md):
-    kind = md["kind"]
-    if kind == "number":
-        return _number(key, value, md["unit"], md["check"])
-    if kind == "integer":
-        return _integer(key, value, md["minimum"])
-    if kind == "boolean":
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{key} must be true or false, got {_type_name(value)} "
-                                f"{value!r}")
-        return value
-    if not isinstance(value, str) or value not in md["choices"]:
-        raise ScenarioError(f"{key} must be one of "
-                            f"{', '.join(repr(c) for c in md['choices'])}, got {value!r}")
-    return value
-
-
-class _Section:
-    """Validation shared by the section dataclasses: every field with check metadata is
-    type-checked and converted (None means "not given" and is kept), then ``_check`` runs."""
-
-    _name = ""
-
-    def __post_init__(self):
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.metadata and value is not None:
-                object.__setattr__(self, f.name,
-                                   _convert(f"{self._key}.{f.name}", value, f.metadata))
-        self._check()
-
-    @property
-    def _key(self):
-        return self._name
-
-    def _check(self):
-        pass
 
 
 # -- sections -------------------------------------------------------------------------------
@@ -671,109 +571,21 @@ def _to_dict(s):
     return d
 
 
-def _toml_value(v):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v)  # shortest text that reads back to the same float
-    if isinstance(v, str):
-        # A JSON string is a TOML basic string, except that TOML wants DEL escaped too.
-        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {v!r} as TOML")  # unreachable for validated scenarios
-
-
 def scenario_to_toml(s):
     """Full TOML text of a scenario: every resolved key, reads back to an equal scenario."""
     d = _to_dict(s)
-    lines = [f"description = {_toml_value(d.pop('description'))}"]
+    lines = [f"description = {toml_value(d.pop('description'))}"]
     perts = d.pop("perturbation", [])
     for name, table in d.items():
         sub = {k: v for k, v in table.items() if isinstance(v, dict)}
         lines += ["", f"[{name}]"]
-        lines += [f"{k} = {_toml_value(v)}" for k, v in table.items() if k not in sub]
+        lines += [f"{k} = {toml_value(v)}" for k, v in table.items() if k not in sub]
         for sname, stable in sub.items():
             lines += ["", f"[{name}.{sname}]"]
-            lines += [f"{k} = {_toml_value(v)}" for k, v in stable.items()]
+            lines += [f"{k} = {toml_value(v)}" for k, v in stable.items()]
     for p in perts:
-        lines += ["", "[[perturbation]]"] + [f"{k} = {_toml_value(v)}" for k, v in p.items()]
+        lines += ["", "[[perturbation]]"] + [f"{k} = {toml_value(v)}" for k, v in p.items()]
     return "\n".join(lines) + "\n"
-
-
-# -- overrides and files ---------------------------------------------------------------------
-
-_EXCLUSIVE = {("av", "ids"): ("formation", "count", "start"),
-              ("av", "formation"): ("ids",), ("av", "count"): ("ids",),
-              ("av", "start"): ("ids",),
-              ("ring", "length"): ("v_eq",), ("ring", "v_eq"): ("length",)}
-
-
-def _parse_value(text):
-    text = text.strip()
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text  # a bare word such as idm or acc: a string
-
-
-def apply_overrides(d, overrides):
-    """Copy of the scenario document ``d`` with ``"dotted.key=value"`` overrides applied.
-
-    Raises :class:`ScenarioError` for a malformed override; unknown keys are reported by the
-    validation of the result (:func:`scenario_from_dict`).
-    """
-    d = copy.deepcopy(d)
-    if isinstance(overrides, str):
-        overrides = [overrides]
-    for item in overrides:
-        if not isinstance(item, str) or "=" not in item:
-            raise ScenarioError(f"override {item!r} must look like key=value, e.g. "
-                                f"av.delay=0.1")
-        key, text = item.split("=", 1)
-        parts = key.strip().split(".")
-        if not all(parts):
-            raise ScenarioError(f"override {item!r}: malformed key {key.strip()!r}")
-        if parts[0] == "perturbation" and len(parts) > 1:
-            if len(parts) != 3:
-                raise ScenarioError(f"override {item!r}: give perturbation.N.key (N from 1) "
-                                    f"or perturbation = [...]")
-            table = _perturbation_slot(d, parts[1], item)
-        else:
-            table = d
-            for j, part in enumerate(parts[:-1]):
-                node = table.setdefault(part, {})
-                if not isinstance(node, dict):
-                    raise ScenarioError(f"override {item!r}: {'.'.join(parts[:j + 1])} is "
-                                        f"not a table")
-                table = node
-        last = parts[-1]
-        if text.strip() == "":
-            table.pop(last, None)
-        else:
-            table[last] = _parse_value(text)
-            for other in _EXCLUSIVE.get(tuple(parts), ()):
-                table.pop(other, None)
-    return d
-
-
-def _perturbation_slot(d, number, item):
-    perts = d.setdefault("perturbation", [])
-    if not isinstance(perts, list):
-        raise ScenarioError(f"override {item!r}: perturbation is not an array of tables")
-    try:
-        index = int(number)
-    except ValueError:
-        raise ScenarioError(f"override {item!r}: perturbations are addressed as "
-                            f"perturbation.N.key with N = 1, 2, ...") from None
-    if not 1 <= index <= len(perts) + 1:
-        raise ScenarioError(f"override {item!r}: perturbation.{index} does not exist (the "
-                            f"scenario has {len(perts)}; N = {len(perts) + 1} appends one)")
-    if index == len(perts) + 1:
-        perts.append({})
-    return perts[index - 1]
 
 
 def load_scenario(path, overrides=()):

@@ -441,7 +441,7 @@ def simulate(scenario, gains=None, progress=False):
     prep = prepare_kernel(scenario, gains, stage)
     stage("integration")
     simulate_kernel(*prep.args)
-    n, k, av, it = scenario.n, scenario.k, scenario.av, scenario.integrator
+    k, av, it = scenario.k, scenario.av, scenario.integrator
     eq, is_av, human, ctrl = prep.equilibrium, prep.is_av, prep.human, prep.ctrl
     K, acc_gain, params, tau = prep.K, prep.acc_gain, prep.params, prep.tau
     logs, log_u, eb_steps, events, out = prep.logs, prep.log_u, prep.eb_steps, prep.events, \

@@ -58,6 +58,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import ScenarioError, SweepError
+from .overrides import EXCLUSIVE_KEYS, toml_value
 from .scenario import Scenario, apply_overrides, load_scenario, scenario_from_dict, \
     scenario_to_toml
 
@@ -91,32 +92,6 @@ def canonical_json(value):
     except (TypeError, ValueError) as exc:
         raise SweepError(f"cannot use {value!r} as a sweep value ({exc}); use finite numbers, "
                          f"strings, booleans, arrays or tables") from None
-
-
-def _bare_key(key):
-    return bool(re.fullmatch(r"[A-Za-z0-9_-]+", key))
-
-
-def toml_value(value):
-    """TOML text of a value (inline tables included) that reads back to an equal value."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if not math.isfinite(value):
-            raise SweepError(f"sweep values must be finite, got {value!r}")
-        return repr(value)  # shortest text that reads back to the same float
-    if isinstance(value, str):
-        # A JSON string is a TOML basic string, except that TOML wants DEL escaped too.
-        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        items = (f"{k if _bare_key(k) else toml_value(k)} = {toml_value(v)}"
-                 for k, v in value.items())
-        return "{" + ", ".join(items) + "}"
-    raise SweepError(f"cannot use {value!r} ({type(value).__name__}) as a sweep value")
 
 
 def parse_range(text, key="axis"):
@@ -170,10 +145,8 @@ def _overlap(a, b):
 def _exclusive_pairs():
     # The scenario module knows which keys replace each other (av.ids vs av.formation, ...);
     # two axes setting such a pair would silently depend on the axis order.
-    from . import scenario
-
-    table = getattr(scenario, "_EXCLUSIVE", {})
-    return {(".".join(k), f"{k[0]}.{o}") for k, others in table.items() for o in others}
+    return {(".".join(k), f"{k[0]}.{o}") for k, others in EXCLUSIVE_KEYS.items()
+            for o in others}
 
 
 # -- axes and points -------------------------------------------------------------------------

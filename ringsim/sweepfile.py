@@ -89,7 +89,7 @@ def key_units(key):
 
     parts = key.split(".")
     if parts[0] == "hdv" and len(parts) >= 2:
-        return getattr(sc, "_PARAM_UNITS", {}).get(parts[-1], "1")
+        return sc.PARAM_UNITS.get(parts[-1], "1")
     if parts[0] == "perturbation" and len(parts) == 3:
         cls, name = sc.PerturbationConfig, parts[2]
     elif len(parts) == 2:

@@ -11,7 +11,7 @@ from matplotlib.collections import LineCollection, PathCollection, QuadMesh
 from ringsim import plot
 from ringsim.errors import ParameterError
 from ringsim.formation import platoon, uniform
-from ringsim.linear import MixedRing, acc_performance, cooperative_gain
+from ringsim.linear import MixedRing, cooperative_gain
 from ringsim.scenario import scenario_from_dict
 from ringsim.simulate import simulate
 

@@ -21,6 +21,9 @@ positions with a 60 s horizon) so the whole script runs in CI in well under a mi
 from __future__ import annotations
 
 import argparse
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small dense solves: threads only contend
 import sys
 import time
 from pathlib import Path
@@ -31,7 +34,7 @@ from tqdm import tqdm
 REPO = Path(__file__).resolve().parents[1]
 
 from ringsim import plot  # noqa: E402
-from ringsim.formation import classify, platoon, uniform  # noqa: E402
+from ringsim.formation import platoon, uniform  # noqa: E402
 from ringsim.grid import formation_grid, size_study  # noqa: E402
 from ringsim.linear import MixedRing, acc_performance, cooperative_gain  # noqa: E402
 from ringsim.studies import SetFunction, pole_invariance  # noqa: E402
@@ -190,7 +193,6 @@ def poles_section(rep, quick, bar):
 
 
 def sweep_section(rep, quick, workers, bar, force):
-    from ringsim.simulate import simulate
     from ringsim.sweep import load_sweep, sweep_from_text
     from ringsim.sweepfile import read_sweep
     from ringsim.sweeprun import run_sweep

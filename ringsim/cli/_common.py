@@ -162,7 +162,7 @@ def _jsonable(obj):
         return int(obj)
     if isinstance(obj, (float, np.floating)):
         obj = float(obj)
-        return obj if math.isfinite(obj) else None
+        return obj if math.isfinite(obj) else None  # JSON has no NaN: null (e.g. not settled)
     return obj
 
 
@@ -177,7 +177,7 @@ def _format_value(v):
     if isinstance(v, dict):
         return "\n" + "\n".join(f"    {k}: {_format_value(x)}" for k, x in v.items())
     if v is None:
-        return "nan"
+        return "-"
     return str(v)
 
 
