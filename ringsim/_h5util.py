@@ -18,7 +18,8 @@ import numpy as np
 
 from .errors import ResultFileError
 
-__all__ = ["atomic_h5", "write_root_attrs", "add_dataset", "check_format", "check_writable"]
+__all__ = ["atomic_h5", "write_root_attrs", "add_dataset", "check_format", "check_writable",
+           "open_checked"]
 
 
 def check_writable(path, force=False):
@@ -97,6 +98,27 @@ def check_format(f, fmt, path=""):
     if found != fmt:
         raise ResultFileError(f"{path or f.filename} is not a {fmt} file (format "
                               f"attribute {found!r})")
+
+
+def open_checked(path, fmt, kind):
+    """Open ``path`` read-only after checking it exists, is HDF5 and has format ``fmt``.
+
+    ``kind`` names the file in messages (``"run file"``).  Every failure is a
+    :class:`ResultFileError`.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ResultFileError(f"{kind} {path} does not exist")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise ResultFileError(f"cannot read {kind} {path}: {exc}") from None
+    try:
+        check_format(f, fmt, str(path))
+    except ResultFileError:
+        f.close()
+        raise
+    return f
 
 
 def as_str(value):

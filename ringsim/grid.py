@@ -14,15 +14,14 @@ import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from pathlib import Path
 
 import h5py
 import numpy as np
 from tqdm import tqdm
 
-from ._h5util import add_dataset, as_str, atomic_h5, check_format, write_root_attrs
+from ._h5util import add_dataset, as_str, atomic_h5, open_checked, write_root_attrs
 from .carfollow import OVM
-from .errors import FormationError, ParameterError, ResultFileError
+from .errors import FormationError, ParameterError
 from .formation import _check_k, classify, platoon, rotation_classes, uniform
 from .studies import GREEDY_THRESHOLD, SetFunction, _mask_of
 
@@ -319,20 +318,11 @@ def write_formation_grid(path, grid, force=False):
                         description=f"linear coefficient {name}")
 
 
-def _open(path):
-    path = Path(path)
-    if not path.is_file():
-        raise ResultFileError(f"{path} does not exist")
-    try:
-        return h5py.File(path, "r")
-    except OSError as exc:
-        raise ResultFileError(f"cannot read {path}: {exc}") from None
 
 
 def read_formation_grid(path):
     """Read a file written by :func:`write_formation_grid` into a :class:`FormationGrid`."""
-    with _open(path) as f:
-        check_format(f, GRID_FORMAT, str(path))
+    with open_checked(path, GRID_FORMAT, "formation-grid file") as f:
         inputs = _read_inputs(f)
         inputs.pop("hdv", None)
         return FormationGrid(
@@ -447,7 +437,6 @@ def write_size_study(path, study, force=False, **attrs):
 
 def read_size_study(path):
     """Read a file written by :func:`write_size_study` into a :class:`SizeStudy`."""
-    with _open(path) as f:
-        check_format(f, SIZE_FORMAT, str(path))
+    with open_checked(path, SIZE_FORMAT, "size-study file") as f:
         return SizeStudy(k_values=f["k"][()], sizes=f["n"][()], J_uniform=f["J_uniform"][()],
                          J_platoon=f["J_platoon"][()], inputs=_read_inputs(f))

@@ -48,10 +48,9 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
-import h5py
 import numpy as np
 
-from ._h5util import add_dataset, as_str, atomic_h5, check_format, write_root_attrs
+from ._h5util import add_dataset, as_str, atomic_h5, open_checked, write_root_attrs
 from .errors import ResultFileError, ScenarioError
 
 __all__ = ["write_run", "read_run", "run_metrics", "run_info", "FORMAT", "FORMAT_VERSION"]
@@ -151,19 +150,7 @@ def write_run(path, run, force=False):
 
 
 def _open(path):
-    path = Path(path)
-    if not path.is_file():
-        raise ResultFileError(f"run file {path} does not exist")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise ResultFileError(f"cannot read run file {path}: {exc}") from None
-    try:
-        check_format(f, FORMAT, str(path))
-    except ResultFileError:
-        f.close()
-        raise
-    return f
+    return open_checked(path, FORMAT, "run file")
 
 
 def _scenario(f, path):

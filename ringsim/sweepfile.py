@@ -48,7 +48,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ._h5util import add_dataset, as_str, atomic_h5, check_format, write_root_attrs
+from ._h5util import add_dataset, as_str, atomic_h5, open_checked, write_root_attrs
 from .errors import ResultFileError
 
 __all__ = ["write_sweep", "read_sweep", "sweep_table", "read_trajectory", "SweepData", "FORMAT",
@@ -272,17 +272,7 @@ def _open(path):
         if work.is_dir():
             raise ResultFileError(f"sweep {path} is not finished (its runs so far are in "
                                   f"{work}/); continue it with ringsim sweep --resume")
-        raise ResultFileError(f"sweep file {path} does not exist")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise ResultFileError(f"cannot read sweep file {path}: {exc}") from None
-    try:
-        check_format(f, FORMAT, str(path))
-    except ResultFileError:
-        f.close()
-        raise
-    return f
+    return open_checked(path, FORMAT, "sweep file")
 
 
 def _decode(ds):
