@@ -58,7 +58,12 @@ def main(argv=None):
         print(f"ringsim {args.command}: interrupted", file=sys.stderr)
         return 130
     if result is not None:
-        emit(result, args)
+        try:
+            emit(result, args)
+            sys.stdout.flush()
+        except BrokenPipeError:
+            # stdout closed early (`ringsim … | head`): not an error; silence the final flush
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
 
 

@@ -111,10 +111,16 @@ def _objective_args(p):
 
 
 def _parallel_args(p):
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1; the "
-                   "result does not depend on it)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: "
+                   "every core; the result does not depend on it)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr "
                    "(shown by default when stderr is a terminal)")
+
+
+def _workers(args):
+    import os
+
+    return args.workers if args.workers is not None else (os.cpu_count() or 1)
 
 
 def _objective(args):
@@ -177,7 +183,7 @@ def run_grid(args):
     ovm = {"v_max": args.v_max, "s_st": args.s_st, "s_go": args.s_go}
     ovm = {k: v for k, v in ovm.items() if v is not None}
     g = formation_grid(args.n, args.k, args.alpha or _SPEC_ALPHA, args.beta or _SPEC_ALPHA,
-                       args.s_eq or _SPEC_S_EQ, workers=args.workers, progress=_progress(args),
+                       args.s_eq or _SPEC_S_EQ, workers=_workers(args), progress=_progress(args),
                        **_objective(args), **ovm)
     if args.output:
         write_formation_grid(args.output, g, force=args.force)
@@ -256,7 +262,7 @@ def run_size(args):
     from ..grid import size_study, write_size_study
 
     coeffs, inputs = driver_coefficients(args)
-    s = size_study(args.k, args.sizes, *coeffs, workers=args.workers, progress=_progress(args),
+    s = size_study(args.k, args.sizes, *coeffs, workers=_workers(args), progress=_progress(args),
                    **_objective(args))
     if args.output:
         write_size_study(args.output, s, force=args.force, **inputs)
