@@ -118,9 +118,9 @@ def _parallel_args(p):
 
 
 def _workers(args):
-    import os
+    from ..executors import cpu_count
 
-    return args.workers if args.workers is not None else (os.cpu_count() or 1)
+    return args.workers if args.workers is not None else cpu_count()
 
 
 def _objective(args):
