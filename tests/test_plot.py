@@ -177,3 +177,42 @@ formation = ["uniform", "platoon"]
     assert ax.get_xlabel() == "perturbed vehicle id" and ax.get_ylabel() == "settling time [s]"
     assert len(ax.lines) == 4  # two formations + two AV marker rows
     np.testing.assert_array_equal(ax.lines[0].get_xdata(), [1, 2, 3])
+
+
+def test_plot_cli(small_run, tmp_path, cli):
+    from ringsim.runfile import write_run
+
+    run_file = tmp_path / "run.h5"
+    write_run(run_file, small_run)
+    fig = tmp_path / "traj.png"
+    code, out, err = cli("plot", "trajectories", run_file, "-o", fig, "--json")
+    assert code == 0, err
+    assert fig.stat().st_size > 5000
+    before = fig.read_bytes()
+    code, _, err = cli("plot", "trajectories", run_file, "-o", fig)
+    assert code == 2 and "exists" in err and len(err.strip().splitlines()) == 1
+    assert fig.read_bytes() == before
+    code, _, err = cli("plot", "ring", run_file, "--time", 2.0, "-o", tmp_path / "ring.svg")
+    assert code == 0, err
+    assert (tmp_path / "ring.svg").read_text().startswith("<?xml")
+    code, _, err = cli("plot", "poles", "--n", 8, "--linear", "0.94,1.5,0.9", "--avs", "1,2",
+                       "--avs", "1,5", "--avs", "1,3", "-o", tmp_path / "poles.png")
+    assert code == 0, err
+    code, _, err = cli("plot", "chains", "--n", 8, "--linear", "0.5,2.5,0.5", "--gamma",
+                       "0.01,0.05,0.1", "--chains", 3, "-o", tmp_path / "chains.png")
+    assert code == 0, err
+    assert (tmp_path / "chains.png").stat().st_size > 5000
+    code, _, err = cli("plot", "sweep", run_file, "-o", tmp_path / "x.png")
+    assert code == 2 and "is not a ringsim-sweep file" in err
+    code, _, err = cli("plot", "grid")
+    assert code == 2 and "needs a result FILE" in err
+    code, _, err = cli("plot", "trajectories", run_file, "-o", tmp_path / "t.jpg")
+    assert code == 2 and ".png, .pdf or .svg" in err
+
+
+def test_pole_map_of_several_formations():
+    rings = [(1, 2, 3), (1, 5, 9), (1, 2, 7)]
+    ds = [cooperative_gain(MixedRing(12, avs, 0.94, 1.5, 0.9)) for avs in rings]
+    fig = plot.pole_map(ds)
+    texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert texts == ["platoon {1,2,3}", "uniform {1,5,9}", "abnormal {1,2,7}"]
