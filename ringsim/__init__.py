@@ -25,7 +25,7 @@ _EXPORTS = {
     "grid": ["formation_grid", "size_study", "read_formation_grid", "read_size_study"],
     "gainsfile": ["write_gains", "read_gains"],
     "scenario": ["Scenario", "load_scenario", "scenario_from_dict", "scenario_to_toml"],
-    "simulate": ["Run", "simulate", "design_gain"],
+    "simulation": ["Run", "simulate", "design_gain"],
     "metrics": ["settling_time", "lq_cost"],
     "runfile": ["write_run", "read_run", "run_metrics"],
     "sweep": ["Sweep", "load_sweep"],

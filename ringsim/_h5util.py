@@ -23,12 +23,23 @@ __all__ = ["atomic_h5", "write_root_attrs", "add_dataset", "check_format", "chec
 
 
 def check_writable(path, force=False):
-    """Raise :class:`ResultFileError` if ``path`` exists and ``force`` is false."""
+    """Check, before any work is done, that a result can be written to ``path``.
+
+    Raises :class:`ResultFileError` if ``path`` exists and ``force`` is false, is a directory,
+    or its folder cannot be created or written to.  Creates the folder.
+    """
     path = Path(path)
+    if path.is_dir():
+        raise ResultFileError(f"{path} is a directory, not a result file")
     if path.exists() and not force:
         raise ResultFileError(f"{path} exists; pass --force (force=True) to overwrite it")
-    if path.exists() and path.is_dir():
-        raise ResultFileError(f"{path} is a directory, not a result file")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ResultFileError(f"cannot create the folder of {path}: {exc.strerror or exc}") \
+            from None
+    if not os.access(path.parent, os.W_OK):
+        raise ResultFileError(f"cannot write to the folder {path.parent}")
     return path
 
 
@@ -36,8 +47,10 @@ def check_writable(path, force=False):
 def atomic_h5(path, force=False):
     """Open a temporary HDF5 file that becomes ``path`` when the block ends without error."""
     path = check_writable(path, force)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    except OSError as exc:
+        raise ResultFileError(f"cannot write {path}: {exc.strerror or exc}") from None
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)

@@ -1,7 +1,7 @@
 """Fixed-step integration loop of the nonlinear ring simulation (private).
 
 The only entry point is :func:`simulate_kernel`. It is a numba ``njit`` function that works on
-plain arrays: the caller (``ringsim.simulate``) validates every input, builds the parameter
+plain arrays: the caller (``ringsim.simulation``) validates every input, builds the parameter
 arrays, preallocates the outputs and turns the status codes in ``out`` into results or errors.
 The kernel itself validates nothing, draws no random numbers and allocates nothing inside the
 time loop. It runs unchanged under ``NUMBA_DISABLE_JIT=1`` (pure Python, same results, much

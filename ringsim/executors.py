@@ -30,7 +30,7 @@ __all__ = ["SerialExecutor", "PoolExecutor", "DaskExecutor", "make_executor"]
 
 
 # Imported by the forkserver before it forks workers: the heavy part of a worker's start-up.
-_PRELOAD = ("numpy", "numba", "scipy.linalg", "h5py", "ringsim.simulate", "ringsim._kernel",
+_PRELOAD = ("numpy", "numba", "scipy.linalg", "h5py", "ringsim.simulation", "ringsim._kernel",
             "ringsim.linear", "ringsim.gainsfile", "ringsim.sweeprun")
 
 
@@ -56,7 +56,7 @@ def warm_up():
     run.
     """
     from .scenario import scenario_from_dict
-    from .simulate import simulate
+    from .simulation import simulate
 
     tiny = scenario_from_dict({"ring": {"vehicles": 3}, "av": {"ids": [], "controller": "human"},
                                "integrator": {"horizon": 0.02, "log_interval": 0.01}})

@@ -5,10 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 
-from ._h5util import add_dataset, as_str, atomic_h5, check_format, write_root_attrs
+from ._h5util import add_dataset, as_str, atomic_h5, open_checked, write_root_attrs
 from .errors import ResultFileError
 
 __all__ = ["write_gains", "read_gains", "Gains"]
@@ -70,16 +69,12 @@ class Gains:
 def read_gains(path):
     """Read a gains file written by :func:`write_gains`."""
     path = Path(path)
-    if not path.is_file():
-        raise ResultFileError(f"gains file {path} does not exist")
-    try:
-        with h5py.File(path, "r") as f:
-            check_format(f, FORMAT, str(path))
-            attrs = {k: (as_str(v) if isinstance(v, (bytes, str)) else v)
-                     for k, v in f.attrs.items()}
-            K = f["K"][()]
-    except OSError as exc:
-        raise ResultFileError(f"cannot read gains file {path}: {exc}") from None
+    with open_checked(path, FORMAT, "gains file") as f:
+        attrs = {k: (as_str(v) if isinstance(v, (bytes, str)) else v) for k, v in f.attrs.items()}
+        if "K" not in f or "avs" not in attrs or "n" not in attrs:
+            raise ResultFileError(f"gains file {path} is incomplete: it needs the dataset K and "
+                                  f"the attributes n and avs")
+        K = f["K"][()]
     avs = tuple(int(i) for i in np.atleast_1d(attrs["avs"]))
     n = int(attrs["n"])
     if K.shape != (len(avs), 2 * n):

@@ -365,10 +365,15 @@ def _size_task(n, k, drivers, func_kw):
             f._value(_mask_of(n, platoon(n, k).avs))[0])
 
 
-def _int_axis(name, values, minimum):
+MAX_RING = 2000
+"""Largest ring of the size study: one Riccati equation of size 2n − 1 per formation."""
+
+
+def _int_axis(name, values, minimum, maximum=MAX_RING):
     arr = _axis(name, values)
-    if not np.all(arr == np.round(arr)) or arr.min() < minimum:
-        raise ParameterError(f"{name} must be integers >= {minimum}, got {arr.tolist()}")
+    if not np.all(arr == np.round(arr)) or arr.min() < minimum or arr.max() > maximum:
+        raise ParameterError(f"{name} must be integers in [{minimum}, {maximum}], got "
+                             f"{arr.tolist()}")
     return arr.astype(np.int64)
 
 

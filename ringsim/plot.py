@@ -2,7 +2,7 @@
 
 Sized for a journal column (3.5 in wide; two-panel figures 7 in), labelled axes with units and
 the Okabe–Ito colour-blind-safe palette; the sequential speed map is ``viridis``.  Functions take
-the objects the library returns (:class:`~ringsim.simulate.Run`, the sweep table, study results)
+the objects the library returns (:class:`~ringsim.simulation.Run`, the sweep table, study results)
 so a user can restyle any figure; :func:`save` writes PNG, PDF or SVG by extension.
 """
 
@@ -19,7 +19,8 @@ from .errors import ParameterError
 
 __all__ = ["time_space_diagram", "velocity_profiles", "trajectories", "ring_snapshot",
            "animate_ring", "sweep_comparison", "pole_map", "marginal_gains", "grid_classes",
-           "size_study", "save", "sweep_table_for_plot", "sweep_figures", "PALETTE"]
+           "size_study", "save", "sweep_table_for_plot", "sweep_figures", "sweep_figure_paths",
+           "PALETTE"]
 
 #: Okabe–Ito colours (colour-blind safe), in the order used for series.
 PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442",
@@ -172,6 +173,9 @@ def trajectories(run, title=None):
 def ring_snapshot(run, time=None, ax=None):
     """Vehicles on a circle at one time, AVs as squares, coloured by speed."""
     fig, ax = (ax.figure, ax) if ax is not None else _figure(height=COLUMN * 0.85)
+    if time is not None and not (np.isfinite(time) and run.time[0] <= time <= run.time[-1]):
+        raise ParameterError(f"snapshot time must be within the run, {run.time[0]:g} to "
+                             f"{run.time[-1]:g} s, got {time}")
     row = -1 if time is None else int(np.argmin(np.abs(run.time - time)))
     L = run.equilibrium.length
     ang = 2 * np.pi * np.mod(run.position[row], L) / L
@@ -441,36 +445,62 @@ def sweep_table_for_plot(data):
     return table, avs, x
 
 
+def _first_points(sweep, group):
+    """``{group value: first point}`` of a sweep (one trajectory figure per formation)."""
+    first = {}
+    for point in sweep.points:
+        first.setdefault(str(dict(point.coords)[group]) if group else "run", point)
+    return first
+
+
+def _safe(name):
+    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
+
+
+def sweep_figure_paths(sweep, out_dir):
+    """Every file :func:`sweep_figures` writes for ``sweep`` into ``out_dir``.
+
+    One trajectory per value of the sweep's grouping axis (``formation``; the summary's
+    grouping), so the paths can be checked before the sweep runs.
+    """
+    from .sweeprun import group_axis
+
+    out_dir = Path(out_dir)
+    paths = [out_dir / "comparison.png"]
+    for name in _first_points(sweep, group_axis(sweep)):
+        paths += [out_dir / f"run_{_safe(name)}.h5", out_dir / f"trajectories_{_safe(name)}.png"]
+    return paths
+
+
 def sweep_figures(sweep, sweep_file, out_dir, force=False):
     """Write the figures of a finished sweep into ``out_dir``; returns ``[(path, caption)]``.
 
     The comparison of every formation against the swept axis, and the trajectories (with their
     run files) of the first point of each formation, simulated again from the sweep
-    definition — the runs are deterministic, so they are the runs of the table.
+    definition — the runs are deterministic, so they are the runs of the table.  Existing
+    files are refused unless ``force``.
     """
     from ._h5util import check_writable
     from .runfile import write_run
-    from .simulate import simulate
+    from .simulation import simulate
     from .sweepfile import read_sweep
 
     out_dir = Path(out_dir)
+    for path in sweep_figure_paths(sweep, out_dir):
+        check_writable(path, force)
     data = read_sweep(sweep_file)
     table, avs, x = sweep_table_for_plot(data)
     written = []
-    path = check_writable(out_dir / "comparison.png", force)
+    path = out_dir / "comparison.png"
     save(sweep_comparison(table, avs=avs, x=x), path)
-    group = _sweep_layout(data)[1]
     written.append((path, f"Settling time and LQ cost against {x}, "
                           f"{' vs '.join(avs)}; markers along the axis: AV positions"))
-    first = {}
-    for point in sweep.points:
-        name = str(dict(point.coords)[group]) if group else "run"
-        first.setdefault(name, point)
-    for name, point in first.items():
+    from .sweeprun import group_axis
+
+    for name, point in _first_points(sweep, group_axis(sweep)).items():
         run = simulate(point.scenario)
-        safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
-        write_run(out_dir / f"run_{safe}.h5", run, force=force)
-        path = check_writable(out_dir / f"trajectories_{safe}.png", force)
+        write_run(out_dir / f"run_{_safe(name)}.h5", run, force=force)
+        path = out_dir / f"trajectories_{_safe(name)}.png"
         save(trajectories(run), path)
         written.append((path, f"Time–space diagram and speeds, {name} ({point.label})"))
     return written

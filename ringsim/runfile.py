@@ -1,4 +1,4 @@
-"""The run file: one simulated :class:`~ringsim.simulate.Run` in HDF5 (``ringsim run -o``).
+"""The run file: one simulated :class:`~ringsim.simulation.Run` in HDF5 (``ringsim run -o``).
 
 Layout (every dataset has a ``units`` attribute; ``1`` = dimensionless or an id)::
 
@@ -87,7 +87,7 @@ def write_run(path, run, force=False):
         Overwrite an existing file; otherwise it is a :class:`ResultFileError`.
     """
     from .scenario import PARAM_UNITS, scenario_to_toml
-    from .simulate import EVENT_KINDS
+    from .simulation import EVENT_KINDS
 
     s, eq = run.scenario, run.equilibrium
     avs = np.asarray(run.avs, dtype=np.int64)
@@ -179,7 +179,7 @@ def read_run(path):
     Run
         The same fields as the simulated run (the scenario is rebuilt from the stored TOML).
     """
-    from .simulate import EVENT_KINDS, Equilibrium, Event, Run
+    from .simulation import EVENT_KINDS, Equilibrium, Event, Run
 
     with _open(path) as f:
         try:

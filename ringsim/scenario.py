@@ -63,6 +63,8 @@ _SPREAD_DEFAULTS = {"ovm": {"alpha": 0.1, "beta": 0.1, "s_go": 5.0}, "idm": {}}
 PARAM_UNITS = {"alpha": "1/s", "beta": "1/s", "v_max": "m/s", "s_st": "m", "s_go": "m",
                 "a": "m/s^2", "b": "m/s^2", "v0": "m/s", "s0": "m", "T": "s", "delta": "1"}
 _CONTROLLERS = ("h2", "acc", "human", "file")
+#: Largest memory [bytes] one run may preallocate for its logs and delay buffer.
+MAX_ALLOCATION = 4 * 2 ** 30
 _FORMATIONS = ("uniform", "platoon")
 _SCHEMES = ("ballistic", "euler")
 
@@ -133,7 +135,10 @@ class HdvConfig:
         object.__setattr__(self, "model", model)
         object.__setattr__(self, "params", params)
         object.__setattr__(self, "spread", spread)
-        object.__setattr__(self, "seed", _integer("hdv.seed", self.seed, 0))
+        seed = _integer("hdv.seed", self.seed, 0)
+        if seed >= 2 ** 63:  # stored as int64 in result files
+            raise ScenarioError(f"hdv.seed must be in [0, 2**63 - 1], got {seed}")
+        object.__setattr__(self, "seed", seed)
         for (k, p), (_, h) in zip(params, spread):
             if not p - h > 0:
                 raise ScenarioError(f"hdv.spread.{k} = {h:g} reaches hdv.{k} = {p:g}: the "
@@ -419,10 +424,24 @@ class Scenario:
                                     f"integrator.horizon = {it.horizon:g} s (last logged "
                                     f"time {last_log:g} s)")
         self._check_speeds()
+        self._check_memory(len(avs))
         if self.ring.length is not None:
-            from .simulate import draw_population, solve_equilibrium
+            from .simulation import draw_population, solve_equilibrium
 
             solve_equilibrium(self, draw_population(self))
+
+    def _check_memory(self, k):
+        """Refuse a scenario whose preallocated logs or delay buffer would not fit in memory."""
+        n, it = self.ring.vehicles, self.integrator
+        n_log = it.n_steps // it.log_every + 1
+        log_bytes = 8 * n_log * (4 * n + k)  # position, velocity, acceleration, spacing, command
+        delay_bytes = 8 * (self.delay_steps + 1) * 2 * n
+        if log_bytes + delay_bytes > MAX_ALLOCATION:
+            raise ScenarioError(
+                f"the run would allocate {(log_bytes + delay_bytes) / 2 ** 30:.1f} GiB "
+                f"(logs of {n_log} rows × {n} vehicles, delay buffer of {self.delay_steps + 1} "
+                f"states); the limit is {MAX_ALLOCATION / 2 ** 30:g} GiB: raise "
+                f"integrator.log_interval, shorten integrator.horizon or reduce ring.vehicles")
 
     def _check_speeds(self):
         lo, _ = self.hdv.bounds()

@@ -34,6 +34,9 @@ __all__ = ["SetFunction", "ScoredFormation", "OptimalFormation", "optimal_format
 GREEDY_THRESHOLD = 200_000
 """``method="auto"`` enumerates exhaustively while ``C(n−1, k−1)`` is at most this."""
 
+EXHAUSTIVE_LIMIT = 20_000_000
+"""``method="exhaustive"`` refuses rings with more subsets than this (hours of Riccati solves)."""
+
 # Accept the Hamiltonian-Schur CARE solution only if its residual is this small relative to
 # max|Q_r|; typical residuals are ~1e-14, ill-scaled problems (tiny γ_u) give ~1e-9.
 _FAST_CARE_RTOL = 1e-12
@@ -361,6 +364,11 @@ def optimal_for(f, k, method="auto"):
         method = "exhaustive" if math.comb(n - 1, k - 1) <= GREEDY_THRESHOLD else "greedy"
     before = len(f._cache["values"])
     if method == "exhaustive":
+        subsets = math.comb(n - 1, k - 1)
+        if subsets > EXHAUSTIVE_LIMIT:
+            raise ParameterError(f"exhaustive search over C({n - 1}, {k - 1}) = {subsets:.3g} "
+                                 f"subsets is beyond {EXHAUSTIVE_LIMIT:.0e}; use method "
+                                 f"'greedy' (or 'auto')")
         classes = rotation_classes(n, k)
         values = np.array([f._value(_mask_of(n, c))[0] for c in classes])
         best, worst = _extremes(f, classes, values)

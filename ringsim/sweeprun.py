@@ -9,7 +9,7 @@
 
 How it runs:
 
-1. The H2 gain of every distinct *design* — everything :func:`~ringsim.simulate.design_gain`
+1. The H2 gain of every distinct *design* — everything :func:`~ringsim.simulation.design_gain`
    depends on: n, the AV ids, the HDV model and nominal parameters, v* and γ — is designed once,
    by the driver, and shipped with the runs that use it.  Designing in the driver also keeps
    the gains (hence the runs) bitwise identical whatever the executor or the worker count.
@@ -84,7 +84,7 @@ def run_chunk(tasks, gains, trajectories=False):
         One record per task: ``index``, ``run_id``, ``status``, ``error``, ``sim_time`` [s],
         the metrics of :data:`ringsim.sweepfile.METRICS`, and ``trajectory`` if asked.
     """
-    from .simulate import simulate
+    from .simulation import simulate
 
     out = []
     for index, rid, scenario, key in tasks:
@@ -114,11 +114,11 @@ def design_key(scenario):
     """``(key, v_eq)``: what the scenario's H2 design depends on, or ``(None, None)``.
 
     Only ``controller = "h2"`` designs a gain; v* is the scenario's (solved from the drawn
-    population when ``ring.length`` is given, as :func:`~ringsim.simulate.design_gain` does).
+    population when ``ring.length`` is given, as :func:`~ringsim.simulation.design_gain` does).
     """
     if scenario.av.controller != "h2":
         return None, None
-    from .simulate import draw_population, solve_equilibrium
+    from .simulation import draw_population, solve_equilibrium
     from .sweep import canonical_json
 
     v_eq = float(solve_equilibrium(scenario, draw_population(scenario)).v_eq)
@@ -142,7 +142,7 @@ def _design_groups(points):
 
 # -- summary ---------------------------------------------------------------------------------
 
-def _group_axis(sweep):
+def group_axis(sweep):
     for name in _GROUP_AXES:
         if name in sweep.axis_keys:
             return name
@@ -186,7 +186,7 @@ def summarise(sweep, records):
     """
     from .formation import classify
 
-    axis = _group_axis(sweep)
+    axis = group_axis(sweep)
     if axis is not None:
         j = sweep.axis_keys.index(axis)
         labels = [_label(p.coords[j][1]) for p in sweep.points]
@@ -348,7 +348,7 @@ def _submit(ex, pending, size, save_trajectories, record):
     Each design's runs are submitted as soon as it is ready, so the workers start while the
     driver designs the next one.  A design that fails is recorded as its runs' failure.
     """
-    from .simulate import design_gain
+    from .simulation import design_gain
 
     groups, free = _design_groups(pending)
     futures, designs = [], 0
@@ -418,9 +418,9 @@ def run_sweep(sweep, output, workers=None, scheduler=None, dask_local=False, res
         sweep = load_sweep(sweep)
     if resume and force:
         raise ParameterError("give --resume or --force, not both")
-    output = Path(output)
-    if output.exists() and output.is_dir():
-        raise ResultFileError(f"{output} is a directory, not a sweep file")
+    from ._h5util import check_writable
+
+    output = check_writable(output, force=True)  # the folder; existence is handled below
     work = WorkDir(output)
     if output.exists() and not force:
         if resume:

@@ -13,7 +13,7 @@ from ringsim.errors import ParameterError
 from ringsim.formation import platoon, uniform
 from ringsim.linear import MixedRing, cooperative_gain
 from ringsim.scenario import scenario_from_dict
-from ringsim.simulate import simulate
+from ringsim.simulation import simulate
 
 
 @pytest.fixture(scope="module")
@@ -216,3 +216,26 @@ def test_pole_map_of_several_formations():
     fig = plot.pole_map(ds)
     texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert texts == ["platoon {1,2,3}", "uniform {1,5,9}", "abnormal {1,2,7}"]
+
+
+def test_sweep_plot_refuses_existing_files_before_running(tmp_path, cli, monkeypatch):
+    base = tmp_path / "base.toml"
+    base.write_text('[ring]\nvehicles = 8\n[av]\nids = [1, 5]\n'
+                    '[[perturbation]]\nvehicle = 2\nstart = 1.0\n[integrator]\nhorizon = 20.0\n')
+    sweep = tmp_path / "seeds.toml"   # no formation axis: one trajectory figure ("run")
+    sweep.write_text('base = "base.toml"\n[axes]\n"perturbation.1.vehicle" = [2, 3]\n')
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "seeds").mkdir()
+    precious = tmp_path / "seeds" / "run_run.h5"
+    precious.write_text("precious")
+    code, out, err = cli("sweep", sweep, "--plot", "--workers", 1)
+    assert code == 2 and "run_run.h5 exists" in err and len(err.strip().splitlines()) == 1
+    assert precious.read_text() == "precious"
+    assert not (tmp_path / "seeds" / "seeds.h5").exists()  # refused before running
+    precious.unlink()
+    code, out, err = cli("sweep", sweep, "--plot", "--workers", 1, "--json")
+    assert code == 0, err
+    import json
+
+    names = sorted(Path(p).name for p in json.loads(out)["figures"])
+    assert names == ["comparison.png", "trajectories_run.png"]

@@ -12,7 +12,7 @@ from ringsim.errors import ResultFileError
 from ringsim.metrics import settling_time
 from ringsim.runfile import read_run, run_info, run_metrics, write_run
 from ringsim.scenario import load_scenario, scenario_to_toml
-from ringsim.simulate import simulate
+from ringsim.simulation import simulate
 
 REPO = Path(__file__).resolve().parents[1]
 UNIFORM = REPO / "scenarios" / "paper_uniform.toml"

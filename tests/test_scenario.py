@@ -186,7 +186,7 @@ def test_ids_are_stored_sorted_and_idm_is_accepted():
 # -- ring length -----------------------------------------------------------------------------
 
 def test_ring_length_solves_for_the_equilibrium_speed():
-    from ringsim.simulate import draw_population, solve_equilibrium
+    from ringsim.simulation import draw_population, solve_equilibrium
 
     at12 = build(ring={"v_eq": 12.0})
     eq12 = solve_equilibrium(at12, draw_population(at12))

@@ -13,7 +13,7 @@ from ringsim.errors import ParameterError, ScenarioError, SimulationError
 from ringsim.linear import MixedRing, acc_closed_loop, reduction
 from ringsim.metrics import lq_cost, settling_time
 from ringsim.scenario import load_scenario, scenario_from_dict
-from ringsim.simulate import design_gain, draw_population, simulate
+from ringsim.simulation import design_gain, draw_population, simulate
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = {name: REPO / "scenarios" / f"paper_{name}.toml" for name in ("uniform", "platoon")}

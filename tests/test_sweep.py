@@ -218,7 +218,7 @@ def test_bad_sweep_file_cli(tmp_path, cli):
 # -- running ---------------------------------------------------------------------------------
 
 def test_serial_equals_direct_simulation_and_designs_shared(tmp_path):
-    from ringsim.simulate import simulate
+    from ringsim.simulation import simulate
 
     s = load_sweep(write(tmp_path, SMALL))
     out = tmp_path / "serial.h5"
@@ -285,7 +285,7 @@ def test_failed_and_collided_runs_are_recorded(tmp_path):
 
 
 def test_save_trajectories(tmp_path):
-    from ringsim.simulate import simulate
+    from ringsim.simulation import simulate
 
     s = load_sweep(write(tmp_path, SMALL))
     out = tmp_path / "traj.h5"

@@ -46,8 +46,11 @@ def id_list(text):
         for part in text.split(","):
             part = part.strip()
             if "-" in part[1:]:
-                lo, hi = part.split("-", 1)
-                ids.extend(range(int(lo), int(hi) + 1))
+                lo, hi = (int(x) for x in part.split("-", 1))
+                if hi < lo:
+                    raise argparse.ArgumentTypeError(f"vehicle id range {part!r} is reversed; "
+                                                     f"write {hi}-{lo}")
+                ids.extend(range(lo, hi + 1))
             elif part:
                 ids.append(int(part))
     except ValueError:

@@ -49,7 +49,7 @@ def _metrics(metrics):
 
 def run(args):
     from ..scenario import load_scenario
-    from ..simulate import simulate
+    from ..simulation import simulate
 
     if args.output:
         from .._h5util import check_writable

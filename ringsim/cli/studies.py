@@ -117,6 +117,14 @@ def _parallel_args(p):
                    "(shown by default when stderr is a terminal)")
 
 
+def _check_output(args):
+    """Refuse an existing or unwritable ``-o`` before the study runs, not after."""
+    if args.output:
+        from .._h5util import check_writable
+
+        check_writable(args.output, args.force)
+
+
 def _workers(args):
     from ..executors import cpu_count
 
@@ -182,6 +190,7 @@ def run_grid(args):
                              "not --v-eq")
     ovm = {"v_max": args.v_max, "s_st": args.s_st, "s_go": args.s_go}
     ovm = {k: v for k, v in ovm.items() if v is not None}
+    _check_output(args)
     g = formation_grid(args.n, args.k, args.alpha or _SPEC_ALPHA, args.beta or _SPEC_ALPHA,
                        args.s_eq or _SPEC_S_EQ, workers=_workers(args), progress=_progress(args),
                        **_objective(args), **ovm)
@@ -262,6 +271,7 @@ def run_size(args):
     from ..grid import size_study, write_size_study
 
     coeffs, inputs = driver_coefficients(args)
+    _check_output(args)
     s = size_study(args.k, args.sizes, *coeffs, workers=_workers(args), progress=_progress(args),
                    **_objective(args))
     if args.output:

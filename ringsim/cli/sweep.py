@@ -61,6 +61,12 @@ def run(args):
     sweep = load_sweep(args.sweep)
     stem = Path(args.sweep).stem
     output = args.output or (Path(stem) / f"{stem}.h5" if args.plot else f"{stem}.h5")
+    if args.plot:  # refuse existing figures now, not after the sweep
+        from .._h5util import check_writable
+        from ..plot import sweep_figure_paths
+
+        for path in sweep_figure_paths(sweep, Path(output).parent):
+            check_writable(path, args.force)
     try:
         r = run_sweep(sweep, output, workers=args.workers, scheduler=args.scheduler,
                       dask_local=args.dask_local, resume=args.resume, force=args.force,
@@ -81,7 +87,7 @@ def run(args):
     if args.plot:
         from ..plot import sweep_figures
 
-        figures = sweep_figures(sweep, r.path, Path(r.path).parent, force=True)
+        figures = sweep_figures(sweep, r.path, Path(r.path).parent, force=args.force)
         out["figures"] = [str(p) for p, _ in figures]
     if not args.json:
         out["summary"] = "\n" + format_summary(r.summary)

@@ -237,6 +237,10 @@ def solve_equilibrium(scenario, population):
     return Equilibrium(v_eq=float(v), s_eq=s, length=float(L))
 
 
+MAX_H2_RING = 1000
+"""Largest ring for which :func:`design_gain` designs the dense H2 gain (minutes beyond)."""
+
+
 def design_gain(scenario, v_eq=None):
     """H2-optimal gain of the scenario's formation on the nominal linearisation (spec §5).
 
@@ -253,6 +257,10 @@ def design_gain(scenario, v_eq=None):
     """
     from .linear import MixedRing, cooperative_gain
 
+    if scenario.n > MAX_H2_RING:
+        raise ScenarioError(f"av.controller = \"h2\" solves a Riccati equation of size 2n - 1 "
+                            f"= {2 * scenario.n - 1}; ring.vehicles = {scenario.n} is beyond "
+                            f"{MAX_H2_RING}: use av.controller = \"acc\" (local, any size)")
     if v_eq is None:
         v_eq = solve_equilibrium(scenario, draw_population(scenario)).v_eq
     ring = MixedRing.from_hdv(scenario.n, scenario.avs, scenario.hdv.nominal_model(), v_eq=v_eq)
