@@ -31,7 +31,7 @@ from bench_sim_baseline import numpy_simulate  # noqa: E402
 
 from ringsim._kernel import simulate_kernel  # noqa: E402
 from ringsim.scenario import load_scenario  # noqa: E402
-from ringsim.simulate import prepare_kernel  # noqa: E402
+from ringsim.simulation import prepare_kernel  # noqa: E402
 
 PAPER = REPO / "scenarios" / "paper_uniform.toml"
 

@@ -49,7 +49,7 @@ def _maxrss(who):
 def bare_loop(sweep):
     """Seconds of the designs plus the simulations of every point, in this process."""
     from ringsim.executors import warm_up
-    from ringsim.simulate import design_gain, simulate
+    from ringsim.simulation import design_gain, simulate
     from ringsim.sweeprun import design_key
 
     warm_up()

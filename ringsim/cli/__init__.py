@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+import warnings
 
 # The CLI solves small dense problems (n ≤ a few hundred): threaded BLAS only adds contention
 # (a 79 × 79 Riccati solve took 1.8 s threaded vs 0.05 s single-threaded on a busy machine).
@@ -49,14 +50,20 @@ def main(argv=None):
     """Entry point of the ``ringsim`` console script; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        result = args.func(args)
-    except RingsimError as exc:
-        print(f"ringsim {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"ringsim {args.command}: interrupted", file=sys.stderr)
-        return 130
+    # Numerical warnings (overflow in an ill-posed design, …) are held back: a failing command
+    # prints its one error line only, a succeeding one reports each warning on one line.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            result = args.func(args)
+        except RingsimError as exc:
+            print(f"ringsim {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print(f"ringsim {args.command}: interrupted", file=sys.stderr)
+            return 130
+    for w in caught:
+        print(f"ringsim {args.command}: warning: {w.message}", file=sys.stderr)
     if result is not None:
         try:
             emit(result, args)
