@@ -16,13 +16,23 @@ import tomllib
 
 from .errors import ScenarioError
 
-__all__ = ["apply_overrides", "parse_value", "toml_value", "EXCLUSIVE_KEYS"]
+__all__ = ["apply_overrides", "parse_value", "toml_value", "read_text", "EXCLUSIVE_KEYS"]
 
 #: Setting the key on the left removes the keys on the right from the same table.
 EXCLUSIVE_KEYS = {("av", "ids"): ("formation", "count", "start"),
                   ("av", "formation"): ("ids",), ("av", "count"): ("ids",),
                   ("av", "start"): ("ids",),
                   ("ring", "length"): ("v_eq",), ("ring", "v_eq"): ("length",)}
+
+
+def read_text(path, kind, error=ScenarioError):
+    """Text of a user's file; a missing or unreadable file is ``error`` naming ``kind``."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(f"{kind} {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"cannot read {kind} {path}: {exc}") from None
 
 
 def _bare_key(key):

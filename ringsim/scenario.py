@@ -46,7 +46,7 @@ from pathlib import Path
 from .errors import FormationError, ParameterError, ScenarioError
 from ._validate import (_Section, _convert, _flag, _int, _integer, _num, _number, _steps,
                         _type_name, _word)
-from .overrides import apply_overrides, toml_value
+from .overrides import apply_overrides, read_text, toml_value
 
 __all__ = ["Scenario", "RingConfig", "HdvConfig", "AvConfig", "LimitsConfig",
            "PerturbationConfig", "IntegratorConfig", "MetricsConfig", "load_scenario",
@@ -617,12 +617,7 @@ def load_scenario(path, overrides=()):
     Scenario
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(f"scenario file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"cannot read scenario file {path}: {exc}") from None
+    text = read_text(path, "scenario file")
     try:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

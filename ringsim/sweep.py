@@ -58,7 +58,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import ScenarioError, SweepError
-from .overrides import EXCLUSIVE_KEYS, toml_value
+from .overrides import EXCLUSIVE_KEYS, read_text, toml_value
 from .scenario import Scenario, apply_overrides, load_scenario, scenario_from_dict, \
     scenario_to_toml
 
@@ -506,10 +506,5 @@ def load_sweep(path):
     Sweep
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SweepError(f"sweep file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SweepError(f"cannot read sweep file {path}: {exc}") from None
+    text = read_text(path, "sweep file", SweepError)
     return sweep_from_text(text, base_dir=path.parent, name=str(path))
