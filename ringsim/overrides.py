@@ -1,4 +1,4 @@
-"""Overrides of TOML documents: ``"dotted.key=value"`` strings applied to a parsed scenario.
+"""TOML documents of the user: reading them, ``"dotted.key=value"`` overrides, writing values.
 
 Shared by scenario files (``--set``) and sweep files (axes and variants).  The value is read as
 a TOML value (a bare word that is not valid TOML is taken as a string); an empty value removes
