@@ -449,33 +449,31 @@ def simulate(scenario, gains=None, progress=False):
     prep = prepare_kernel(scenario, gains, stage)
     stage("integration")
     simulate_kernel(*prep.args)
-    k, av, it = scenario.k, scenario.av, scenario.integrator
-    eq, is_av, human, ctrl = prep.equilibrium, prep.is_av, prep.human, prep.ctrl
-    K, acc_gain, params, tau = prep.K, prep.acc_gain, prep.params, prep.tau
-    logs, log_u, eb_steps, events, out = prep.logs, prep.log_u, prep.eb_steps, prep.events, \
-        prep.out
-    dt, log_every, n_log = it.dt, it.log_every, prep.n_log
+    dt, out, human = scenario.integrator.dt, prep.out, prep.human
     if int(out[1]) == STATUS_NONFINITE:
         step = int(out[2])
         raise SimulationError(f"the state became non-finite at step {step} (t = "
                               f"{step * dt:.6g} s), vehicle {int(out[3]) + 1}")
 
     stage("metrics")
-    time = np.arange(n_log) * (log_every * dt)
-    metrics = summarise(time, logs[1], out, eb_steps, scenario.settling_start,
+    time = np.arange(prep.n_log) * (scenario.integrator.log_every * dt)
+    position, velocity, acceleration, spacing = prep.logs
+    metrics = summarise(time, velocity, out, prep.eb_steps, scenario.settling_start,
                         scenario.metrics.settling_band)
     metrics["events"] = int(out[4])
     metrics["steps"] = int(out[5])
     stored = min(int(out[4]), _MAX_EVENTS)
     event_list = tuple(Event(step=int(s), time=float(s * dt), vehicle=int(i) + 1,
-                             kind=EVENT_KINDS[int(kind)]) for s, i, kind in events[:stored])
+                             kind=EVENT_KINDS[int(kind)]) for s, i, kind in prep.events[:stored])
     if human:
-        log_u[:] = np.nan
+        prep.log_u[:] = np.nan
     stage(None)
-    return Run(scenario=scenario, time=time, position=logs[0], velocity=logs[1],
-               acceleration=logs[2], spacing=logs[3], command=log_u, is_av=is_av,
-               hdv_params=params, tau=np.full(k, np.nan) if human else tau,
-               K=K if ctrl == 0 else None,
-               acc_gain=acc_gain if av.controller == "acc" else None, equilibrium=eq,
-               events=event_list, emergency_braking_steps=eb_steps, metrics=metrics,
+    return Run(scenario=scenario, time=time, position=position, velocity=velocity,
+               acceleration=acceleration, spacing=spacing, command=prep.log_u,
+               is_av=prep.is_av, hdv_params=prep.params,
+               tau=np.full(scenario.k, np.nan) if human else prep.tau,
+               K=prep.K if prep.ctrl == 0 else None,
+               acc_gain=prep.acc_gain if scenario.av.controller == "acc" else None,
+               equilibrium=prep.equilibrium, events=event_list,
+               emergency_braking_steps=prep.eb_steps, metrics=metrics,
                seeds={"hdv": scenario.hdv.seed})
