@@ -3,34 +3,56 @@
 Linear design (H2-optimal cooperative gains, the ACC baseline, formation studies) and a
 numba-compiled nonlinear simulator sharing one model; see ``README.md`` and the spec.
 
-The public names below are imported lazily on first use, so ``import ringsim`` (and the CLI's
-start-up) does not pay for scipy, numba or h5py until they are needed.
+The package is layered (README, "Architecture"): ``errors``/``presets`` → ``validate``,
+``progress``, ``io`` → ``config``, ``parallel`` → ``model`` → ``design`` → ``sim`` → ``sweep`` →
+``plot`` → ``cli``.  The public names below are imported lazily on first use, so
+``import ringsim`` (and the CLI's start-up) does not pay for scipy, numba or h5py until they
+are needed.
 """
 
 import importlib
+from importlib import metadata as _metadata
 
-__version__ = "0.1.0"
+try:
+    __version__ = _metadata.version("ringsim")
+except _metadata.PackageNotFoundError:  # a source tree that was not installed
+    __version__ = "0+unknown"
 
 _EXPORTS = {
     "errors": ["RingsimError", "ParameterError", "FormationError", "DesignError",
                "ScenarioError", "SimulationError", "ResultFileError", "SweepError",
-               "OptionalDependencyError"],
-    "carfollow": ["OVM", "IDM", "LinearCoefficients", "hdv_model"],
-    "formation": ["Formation", "platoon", "uniform", "classify", "rotation_classes",
-                  "necklace_count"],
-    "linear": ["MixedRing", "CooperativeDesign", "AccPerformance", "cooperative_gain",
-               "acc_performance", "h2_norm_squared"],
-    "studies": ["SetFunction", "optimal_formation", "pole_invariance"],
-    "submodular": ["chain_test", "diminishing_returns"],
-    "grid": ["formation_grid", "size_study", "read_formation_grid", "read_size_study"],
-    "gainsfile": ["write_gains", "read_gains"],
-    "scenario": ["Scenario", "load_scenario", "scenario_from_dict", "scenario_to_toml"],
-    "simulation": ["Run", "simulate", "design_gain"],
-    "metrics": ["settling_time", "lq_cost"],
-    "runfile": ["write_run", "read_run", "run_metrics"],
-    "sweep": ["Sweep", "load_sweep"],
-    "sweeprun": ["run_sweep"],
-    "sweepfile": ["read_sweep", "sweep_table"],
+               "OptionalDependencyError", "RingsimWarning"],
+    "presets": ["PAPER_GAMMA", "GAMMA_PRESETS"],
+    "model.carfollow": ["OVM", "IDM", "LinearCoefficients", "hdv_model"],
+    "model.formation": ["Formation", "platoon", "uniform", "classify", "rotation_classes",
+                        "necklace_count"],
+    "model.population": ["Population", "draw_population"],
+    "model.equilibrium": ["Equilibrium", "solve_equilibrium"],
+    "design.ring": ["MixedRing"],
+    "design.riccati": ["solve_care", "CareSolution"],
+    "design.h2": ["CooperativeDesign", "cooperative_gain", "h2_norm_squared"],
+    "design.acc": ["AccPerformance", "acc_performance"],
+    "design.cache": ["design_key", "cached_gain", "clear_design_cache"],
+    "design.setfunction": ["SetFunction"],
+    "design.search": ["optimal_formation", "optimal_for", "OptimalFormation",
+                      "ScoredFormation"],
+    "design.poles": ["pole_invariance", "pole_distance", "PoleSpread"],
+    "design.submodular": ["chain_test", "diminishing_returns", "ChainTest",
+                          "DiminishingReturns", "Violation"],
+    "design.grid": ["formation_grid", "size_study", "FormationGrid", "SizeStudy"],
+    "design.studyfiles": ["read_formation_grid", "read_size_study", "write_formation_grid",
+                          "write_size_study"],
+    "design.gainsfile": ["write_gains", "read_gains", "Gains"],
+    "sim.scenario": ["Scenario", "scenario_from_dict", "scenario_to_dict"],
+    "sim.scenariofile": ["load_scenario", "scenario_to_toml"],
+    "sim.simulation": ["Run", "Event", "simulate"],
+    "sim.controller": ["design_gain"],
+    "sim.metrics": ["settling_time", "lq_cost"],
+    "sim.runfile": ["write_run", "read_run", "run_metrics"],
+    "sweep.definition": ["Sweep"],
+    "sweep.parsing": ["load_sweep", "sweep_from_text"],
+    "sweep.driver": ["run_sweep", "SweepOutcome"],
+    "sweep.sweepfile": ["read_sweep", "sweep_table", "SweepData"],
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 

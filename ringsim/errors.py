@@ -15,6 +15,7 @@ __all__ = [
     "ResultFileError",
     "SweepError",
     "OptionalDependencyError",
+    "RingsimWarning",
 ]
 
 
@@ -52,3 +53,8 @@ class SweepError(RingsimError):
 
 class OptionalDependencyError(RingsimError, ImportError):
     """An optional extra (``lmi``, ``dask``) is needed but not installed."""
+
+
+class RingsimWarning(UserWarning):
+    """Something was done that the user may not expect (an override replaced a file's key, a
+    run did not settle, …).  The CLI prints each as one ``warning:`` line."""

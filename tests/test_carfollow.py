@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from ringsim.carfollow import IDM, OVM, hdv_model
+from ringsim.model.carfollow import IDM, OVM, hdv_model
 from ringsim.errors import ParameterError
 
 

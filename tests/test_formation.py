@@ -5,7 +5,7 @@ from itertools import combinations
 import pytest
 
 from ringsim.errors import FormationError
-from ringsim.formation import (Formation, canonical, classify, gaps, necklace_count, platoon,
+from ringsim.model.formation import (Formation, canonical, classify, gaps, necklace_count, platoon,
                                rotation_classes, uniform, validate_ids)
 
 

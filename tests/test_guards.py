@@ -4,8 +4,8 @@ import h5py
 import pytest
 
 from ringsim.errors import ParameterError, ResultFileError, ScenarioError
-from ringsim.scenario import load_scenario
-from ringsim.studies import optimal_formation
+from ringsim.sim.scenariofile import load_scenario
+from ringsim.design import optimal_formation
 
 PAPER = "scenarios/paper_uniform.toml"
 
@@ -26,7 +26,7 @@ def one_line_error(result, *fragments):
 
 
 def test_seed_must_fit_the_result_files():
-    with pytest.raises(ScenarioError, match=r"hdv.seed must be in \[0, 2\*\*63 - 1\]"):
+    with pytest.raises(ScenarioError, match=r"hdv.seed must be in \[0, 9223372036854775807\]"):
         load_scenario(PAPER, overrides=["hdv.seed=9223372036854775808"])
     assert load_scenario(PAPER, overrides=["hdv.seed=9223372036854775807"]).hdv.seed == 2 ** 63 - 1
 
@@ -61,16 +61,16 @@ def test_incomplete_gains_file(tmp_path, cli):
     with h5py.File(hollow, "w") as f:
         f.attrs["format"] = "ringsim-gains"
     one_line_error(cli("run", PAPER, "--set", "av.controller='file'", "--set",
-                       f"av.gains_file='{hollow}'"), "is incomplete")
+                       f"av.gains_file='{hollow}'"), "attribute 'n' is missing")
 
 
 def test_unwritable_output_is_refused_before_the_work(tmp_path, cli):
     blocker = tmp_path / "file.h5"
     blocker.write_text("not a folder")
-    one_line_error(cli("run", PAPER, "-o", blocker / "run.h5"), "cannot create the folder")
+    one_line_error(cli("run", PAPER, "-o", blocker / "run.h5"), "does not exist")
     one_line_error(cli("design", "--n", 6, "--avs", "1", "--linear", "0.5,2.5,0.5", "-o",
-                       blocker / "g.h5"), "cannot create the folder")
-    from ringsim._h5util import atomic_h5
+                       blocker / "g.h5"), "does not exist")
+    from ringsim.io.hdf5 import atomic_h5
 
     with pytest.raises(ResultFileError, match="is a directory"):
         with atomic_h5(tmp_path):

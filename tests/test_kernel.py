@@ -1,7 +1,9 @@
-"""Tests of the fixed-step simulation kernel ``ringsim._kernel.simulate_kernel``.
+"""Tests of the fixed-step simulation kernel ``ringsim.sim._kernel.simulate_kernel``.
 
 The kernel is called directly with hand-built arrays (no scenario layer), so every test states
-the exact physics it checks.
+the exact physics it checks.  The arrays are built as one flat dict per test (short names) and
+handed to the kernel as its named groups by ``groups_from_flat`` of the NumPy baseline in
+``tools/bench_sim_baseline.py``, which takes the same flat dict.
 """
 
 import importlib
@@ -15,7 +17,7 @@ import numpy as np
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-_kernel = importlib.import_module("ringsim._kernel")
+_kernel = importlib.import_module("ringsim.sim._kernel")
 simulate_kernel = _kernel.simulate_kernel
 
 # Nominal OVM of the spec.
@@ -82,9 +84,20 @@ def make_ring(n=10, av=(), *, model=0, ctrl=0, K=None, acc_gain=None, delay_step
     )
 
 
+def _baseline():
+    path = os.path.join(REPO, "tools", "bench_sim_baseline.py")
+    spec = importlib.util.spec_from_file_location("bench_sim_baseline", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+BASELINE = _baseline()
+
+
 def run(args):
-    """Call the kernel on ``args`` (modified in place) and return it."""
-    simulate_kernel(**args)
+    """Call the kernel on the flat ``args`` (outputs filled in place) and return it."""
+    simulate_kernel(*BASELINE.groups_from_flat(args))
     return args
 
 
@@ -438,7 +451,17 @@ def test_collision_is_recorded_and_run_continues_when_told():
     assert out[5] == 300
     assert not np.isnan(args["log_s"]).any()
     assert (int(out[2]), 3, 1) in events_of(args)
-    assert args["log_s"][-1, 3] < 0.0
+    # the collided vehicle is held at zero spacing, never faster than its leader
+    step = int(out[2])
+    assert args["log_s"][step - 1, 3] > 0.0 and args["log_s"][step, 3] == 0.0
+    assert (args["log_s"] >= 0.0).all() and out[6] == 0.0
+    v = args["log_v"]
+    assert (v[step:, 3] <= v[step:, 2]).all()
+    # and the independent NumPy implementation holds it the same way
+    ref = _collision_case(False)
+    _numpy_baseline()(**ref)
+    np.testing.assert_allclose(ref["log_s"], args["log_s"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ref["out"], out, rtol=1e-12)
 
 
 def test_spacing_exactly_zero_is_a_collision():
@@ -481,7 +504,7 @@ def test_lq_cost_is_left_riemann_sum_of_step_values():
     assert expected > 1.0
     assert args["out"][0] == pytest.approx(expected, rel=1e-12)
     # The log-based recomputation of ringsim.metrics agrees when every step is logged.
-    metrics = importlib.import_module("ringsim.metrics")
+    metrics = importlib.import_module("ringsim.sim.metrics")
     t = np.arange(args["log_v"].shape[0]) * 0.01
     assert metrics.lq_cost(t, st, vt, ua, gammas) == pytest.approx(args["out"][0], rel=1e-12)
 
@@ -523,11 +546,15 @@ def test_pure_python_run_is_identical_to_jitted(name, tmp_path):
     args = _scenario(name)
     np.savez(tmp_path / "args.npz", **{key: val for key, val in args.items()})
     script = textwrap.dedent(f"""
+        import importlib.util
         import numpy as np
-        from ringsim._kernel import simulate_kernel
+        spec = importlib.util.spec_from_file_location(
+            "baseline", {os.path.join(REPO, "tools", "bench_sim_baseline.py")!r})
+        baseline = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(baseline)
         z = np.load({str(tmp_path / 'args.npz')!r})
         args = {{key: (z[key] if z[key].ndim else z[key].item()) for key in z.files}}
-        simulate_kernel(**args)
+        baseline.kernel_flat(args)
         for key in {_OUTPUTS!r}:
             np.save({str(tmp_path)!r} + '/py_' + key + '.npy', args[key])
     """)
@@ -544,11 +571,7 @@ def test_pure_python_run_is_identical_to_jitted(name, tmp_path):
 
 
 def _numpy_baseline():
-    path = os.path.join(REPO, "tools", "bench_sim_baseline.py")
-    spec = importlib.util.spec_from_file_location("bench_sim_baseline", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.numpy_simulate
+    return BASELINE.numpy_simulate
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))

@@ -3,8 +3,8 @@ import pytest
 import scipy.linalg as sla
 
 from ringsim.errors import DesignError, FormationError, ParameterError
-from ringsim.formation import platoon, uniform
-from ringsim.linear import (MixedRing, acc_performance, cooperative_gain, h2_norm_squared,
+from ringsim.model.formation import platoon, uniform
+from ringsim.design import (MixedRing, acc_performance, cooperative_gain, h2_norm_squared,
                             reduction)
 
 DRIVERS = [(0.5, 2.5, 0.5), (0.94, 1.5, 0.9)]
@@ -165,7 +165,7 @@ def test_bad_input_is_named():
         MixedRing(6, (1,), 0.5, 0.5, 0.5)
     with pytest.raises(ParameterError, match="alpha1 must be > 0"):
         MixedRing(6, (1,), 0.0, 2.5, 0.5)
-    with pytest.raises(ParameterError, match="ring size n must be an integer >= 2"):
+    with pytest.raises(ParameterError, match="ring size n must be >= 2"):
         MixedRing(1, (1,), *DRIVERS[0])
     ring = MixedRing(6, (1,), *DRIVERS[0])
     with pytest.raises(ParameterError, match="gamma_u must be > 0"):
@@ -179,7 +179,7 @@ def test_bad_input_is_named():
 
 
 def test_from_hdv_rejects_impossible_equilibrium():
-    from ringsim.carfollow import OVM
+    from ringsim.model.carfollow import OVM
 
     with pytest.raises(ParameterError, match="v_eq must be in \\(0, 30\\)"):
         MixedRing.from_hdv(8, (1,), OVM(), v_eq=30.0)

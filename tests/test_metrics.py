@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-metrics = importlib.import_module("ringsim.metrics")
+metrics = importlib.import_module("ringsim.sim.metrics")
 errors = importlib.import_module("ringsim.errors")
 
 
@@ -155,7 +155,7 @@ def test_summarise_fields():
     assert s == {
         "settling_time": pytest.approx(12.0, abs=1e-9), "settled": True, "lq_cost": 12.5,
         "min_spacing": 4.25, "min_speed": 11.0, "emergency_braking_steps": 7,
-        "collided": False,
+        "collided": False, "final_mean_speed": pytest.approx(float(v[-1].mean()), abs=0),
     }
     assert type(s["emergency_braking_steps"]) is int and type(s["collided"]) is bool
 

@@ -10,10 +10,10 @@ from matplotlib.collections import LineCollection, PathCollection, QuadMesh
 
 from ringsim import plot
 from ringsim.errors import ParameterError
-from ringsim.formation import platoon, uniform
-from ringsim.linear import MixedRing, cooperative_gain
-from ringsim.scenario import scenario_from_dict
-from ringsim.simulation import simulate
+from ringsim.model.formation import platoon, uniform
+from ringsim.design import MixedRing, cooperative_gain
+from ringsim.sim.scenariofile import scenario_from_dict
+from ringsim.sim.simulation import simulate
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +86,7 @@ def test_pole_map_and_size_study(tmp_path):
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["platoon {1,2}",
                                                                      "uniform {1,5}"]
     assert sum(len(c.get_offsets()) for c in ax.collections) == 2 * 15
-    from ringsim.grid import size_study
+    from ringsim.design.grid import size_study
 
     st = size_study([2], [8, 12], 0.94, 1.5, 0.9)
     fig = plot.size_study(st)
@@ -96,8 +96,8 @@ def test_pole_map_and_size_study(tmp_path):
 
 
 def test_marginal_gains_circles_first_violation():
-    from ringsim.studies import SetFunction
-    from ringsim.submodular import chain_test
+    from ringsim.design import SetFunction
+    from ringsim.design import chain_test
 
     f = SetFunction(8, 0.5, 2.5, 0.5, objective="J2", gamma=(0.01, 0.05, 0.1))
     test = chain_test(f, n_chains=4, seed=2)
@@ -109,7 +109,7 @@ def test_marginal_gains_circles_first_violation():
 
 
 def test_grid_classes_panels():
-    from ringsim.grid import formation_grid
+    from ringsim.design.grid import formation_grid
 
     g = formation_grid(8, 2, [0.3, 0.9], [0.5, 1.5], [10.0, 20.0])
     fig = plot.grid_classes(g)
@@ -162,8 +162,8 @@ formation = ["uniform", "platoon"]
     for name in names:
         assert (folder / name).stat().st_size > 5000
     # the re-simulated run of a formation is the run of the table
-    from ringsim.runfile import read_run
-    from ringsim.sweepfile import read_sweep
+    from ringsim.sim.runfile import read_run
+    from ringsim.sweep.sweepfile import read_sweep
 
     d = read_sweep(folder / "mini.h5")
     r = read_run(folder / "run_platoon.h5")
@@ -180,7 +180,7 @@ formation = ["uniform", "platoon"]
 
 
 def test_plot_cli(small_run, tmp_path, cli):
-    from ringsim.runfile import write_run
+    from ringsim.sim.runfile import write_run
 
     run_file = tmp_path / "run.h5"
     write_run(run_file, small_run)

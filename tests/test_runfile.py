@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from ringsim.errors import ResultFileError
-from ringsim.metrics import settling_time
-from ringsim.runfile import read_run, run_info, run_metrics, write_run
-from ringsim.scenario import load_scenario, scenario_to_toml
-from ringsim.simulation import simulate
+from ringsim.sim.metrics import settling_time
+from ringsim.sim.runfile import read_run, run_info, run_metrics, write_run
+from ringsim.sim.scenariofile import load_scenario, scenario_to_toml
+from ringsim.sim.simulation import simulate
 
 REPO = Path(__file__).resolve().parents[1]
 UNIFORM = REPO / "scenarios" / "paper_uniform.toml"
@@ -56,7 +56,7 @@ def test_round_trip_h2(short_run, tmp_path):
     assert_same_run(short_run, back)
     assert short_run.metrics["events"] > 0 or short_run.metrics["settled"]
     with h5py.File(path) as f:
-        assert f.attrs["format"] == "ringsim-run" and f.attrs["format_version"] == 1
+        assert f.attrs["format"] == "ringsim-run" and f.attrs["format_version"] == 2
         assert f.attrs["software_version"] == __import__("ringsim").__version__
         assert f.attrs["scenario"] == scenario_to_toml(short_run.scenario)
         assert f.attrs["seed"] == 0 and f.attrs["formation"] == "uniform"

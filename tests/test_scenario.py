@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from ringsim.errors import ScenarioError
-from ringsim.scenario import (AvConfig, Scenario, apply_overrides, load_scenario,
+from ringsim.sim.scenario import AvConfig, Scenario
+from ringsim.config.overrides import apply_overrides
+from ringsim.sim.scenariofile import (load_scenario,
                               scenario_from_dict, scenario_to_toml)
 
 REPO = Path(__file__).resolve().parents[1]
@@ -150,7 +152,7 @@ def test_bad_scenarios_name_the_key(section, table, fragment):
     else:
         d.setdefault(section, {}).update(table)
     with pytest.raises(ScenarioError) as info:
-        scenario_from_dict(d)
+        scenario_from_dict(d).check()
     assert fragment in str(info.value)
 
 
@@ -186,12 +188,11 @@ def test_ids_are_stored_sorted_and_idm_is_accepted():
 # -- ring length -----------------------------------------------------------------------------
 
 def test_ring_length_solves_for_the_equilibrium_speed():
-    from ringsim.simulation import draw_population, solve_equilibrium
 
     at12 = build(ring={"v_eq": 12.0})
-    eq12 = solve_equilibrium(at12, draw_population(at12))
+    eq12 = at12.equilibrium
     given = build(ring={"length": eq12.length})
-    eq = solve_equilibrium(given, draw_population(given))
+    eq = given.equilibrium
     assert eq.v_eq == pytest.approx(12.0, abs=1e-10)
     np.testing.assert_allclose(eq.s_eq, eq12.s_eq, rtol=0, atol=1e-9)
     assert eq.s_eq.sum() == pytest.approx(eq12.length, rel=1e-13)
@@ -254,7 +255,7 @@ def test_toml_round_trip_of_every_resolved_key(tmp_path):
         again = scenario_from_dict(tomllib.loads(text))
         assert again == s
         assert scenario_to_toml(again) == text
-    assert "[hdv.spread]" in text and text.count("[[perturbation]]") == 2
+    assert "[hdv.spread]" in text and len(tomllib.loads(text)["perturbation"]) == 2
 
 
 def test_relative_gains_file_is_resolved_against_the_scenario_folder(tmp_path):

@@ -10,10 +10,10 @@ import pytest
 import scipy.linalg as sla
 
 from ringsim.errors import ParameterError, ScenarioError, SimulationError
-from ringsim.linear import MixedRing, acc_closed_loop, reduction
-from ringsim.metrics import lq_cost, settling_time
-from ringsim.scenario import load_scenario, scenario_from_dict
-from ringsim.simulation import design_gain, draw_population, simulate
+from ringsim.design import MixedRing, acc_closed_loop, reduction
+from ringsim.sim.metrics import lq_cost, settling_time
+from ringsim.sim.scenariofile import load_scenario, scenario_from_dict
+from ringsim.sim import design_gain, simulate
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = {name: REPO / "scenarios" / f"paper_{name}.toml" for name in ("uniform", "platoon")}
@@ -86,8 +86,8 @@ def test_av_spacing_and_heterogeneous_equilibrium_spacings():
     s = load_scenario(PAPER["platoon"], ["av.spacing=25.0", "perturbation=[]",
                                          "integrator.horizon=1"])
     run = simulate(s)
-    pop = draw_population(s)
-    from ringsim.carfollow import OVM
+    pop = (s).population
+    from ringsim.model.carfollow import OVM
 
     hdv = ~run.is_av
     own = OVM(**{k: v[hdv] for k, v in pop.hdv.items()}).equilibrium_spacing(15.0)
@@ -188,7 +188,7 @@ def test_precomputed_gains_are_used_and_checked():
     assert np.abs(c.velocity - a.velocity).max() > 1e-8
     with pytest.raises(ParameterError, match=r"\(4, 40\)"):
         simulate(s, gains=design.K[:, :-1])
-    from ringsim.gainsfile import Gains
+    from ringsim.design.gainsfile import Gains
 
     wrong = Gains(K=design.K, n=20, avs=(1, 6, 11, 17), attrs={})
     with pytest.raises(ParameterError, match=r"for n = 20 with AVs \[1, 6, 11, 17\]"):
@@ -231,7 +231,7 @@ def test_lq_cost_is_the_per_step_sum_of_spec_section_8():
 
 def test_draws_follow_the_documented_order_and_formation_does_not_change_them():
     s = load_scenario(PAPER["uniform"], ["integrator.horizon=1", "perturbation=[]"])
-    pop = draw_population(s)
+    pop = (s).population
     rng = np.random.default_rng(0)
     for name, nominal, half in (("alpha", 0.6, 0.1), ("beta", 0.9, 0.1), ("v_max", 30.0, 0.0),
                                 ("s_st", 5.0, 0.0), ("s_go", 35.0, 5.0)):
@@ -244,7 +244,7 @@ def test_draws_follow_the_documented_order_and_formation_does_not_change_them():
     assert np.all(np.isnan(run.hdv_params["alpha"][idx]))
     hdv = np.flatnonzero(~run.is_av)
     np.testing.assert_array_equal(run.hdv_params["alpha"][hdv], pop.hdv["alpha"][hdv])
-    other = draw_population(load_scenario(PAPER["platoon"]))
+    other = (load_scenario(PAPER["platoon"])).population
     np.testing.assert_array_equal(other.hdv["beta"], pop.hdv["beta"])
 
 

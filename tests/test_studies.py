@@ -10,19 +10,19 @@ import h5py
 import numpy as np
 import pytest
 
-import ringsim.studies as studies
+import ringsim.design.search as studies
 from ringsim.cli import main
 from ringsim.errors import (DesignError, FormationError, ParameterError, ResultFileError,
                             RingsimError)
-from ringsim.formation import Formation, necklace_count, platoon, uniform
-from ringsim.grid import (formation_grid, read_formation_grid, read_size_study, size_study,
-                          write_formation_grid, write_size_study)
-from ringsim.carfollow import OVM
-from ringsim.linear import (MixedRing, acc_closed_loop, acc_performance, cooperative_gain,
+from ringsim.model.formation import Formation, necklace_count, platoon, uniform
+from ringsim.design.studyfiles import read_formation_grid, read_size_study, write_formation_grid, write_size_study
+from ringsim.design.grid import formation_grid, size_study
+from ringsim.model.carfollow import OVM
+from ringsim.design import (MixedRing, acc_closed_loop, acc_performance, cooperative_gain,
                             h2_norm_squared, reduction)
-from ringsim.studies import (SetFunction, optimal_for, optimal_formation, pole_distance,
+from ringsim.design import (SetFunction, optimal_for, optimal_formation, pole_distance,
                              pole_invariance)
-from ringsim.submodular import chain_test, diminishing_returns
+from ringsim.design import chain_test, diminishing_returns
 
 D1 = (0.94, 1.5, 0.9)  # drivers of the spec's ACC setups
 D2 = (0.5, 2.5, 0.5)
@@ -46,27 +46,40 @@ def test_J2_equals_cooperative_gain(drivers, gamma):
         assert _rel(f(avs), ref) < 1e-12, avs
 
 
-def test_fast_care_path_itself_matches_scipy():
-    """The Hamiltonian-Schur solver (when it accepts) agrees with scipy's CARE to 1e-12."""
+def test_riccati_solver_matches_scipy_on_the_set_function_problems():
+    """The doubling path of solve_care agrees with scipy's CARE to 1e-12 and is the one used."""
+    import scipy.linalg as sla
+
+    from ringsim.design import solve_care
+
     for drivers in (D1, D2, (0.05, 0.2, 0.1)):
-        for gamma in PRESETS[:4]:
-            f = SetFunction(10, *drivers, gamma=gamma)
+        for gamma in PRESETS:
             for avs in [(1, 2), (1, 5), (1, 3, 4, 8)]:
-                ids0 = [i - 1 for i in avs]
-                h2 = studies._fast_care_h2(f._reduced_matrix(ids0), 9 + np.array(ids0),
-                                           f._cache["Q"], gamma[2], 10)
-                assert h2 is not None
-                ref = cooperative_gain(MixedRing(10, avs, *drivers), gamma).h2_squared
-                assert _rel(h2, ref) < 1e-12
+                ring = MixedRing(10, avs, *drivers)
+                A, B, _ = ring.reduced()
+                Q, R = ring.reduced_weight(*gamma[:2]), gamma[2] * np.eye(len(avs))
+                sol = solve_care(A, B, Q, R)
+                # near-free control (γu = 1e-6) is ill-conditioned: 7e-12 measured, scipy's
+                # own residual is of the same size; every other preset is at round-off
+                tol = 3e-11 if gamma[2] < 1e-3 else 3e-14
+                assert sol.method == "sda" and sol.residual < tol
+                ref = sla.solve_continuous_are(A, B, Q, R)
+                assert np.abs(sol.P - ref).max() < 3 * tol * np.abs(ref).max()
 
 
-def test_fast_path_declines_ill_scaled_problem():
-    # near-free control: the Hamiltonian has entries 1e6 next to 1e-2; the residual check
-    # must hand the problem to scipy's solver
-    f = SetFunction(12, *D1, gamma=(0.01, 0.05, 1e-6))
-    ids0 = [0, 3, 6, 9]
-    assert studies._fast_care_h2(f._reduced_matrix(ids0), 11 + np.array(ids0), f._cache["Q"],
-                                 1e-6, 12) is None
+def test_riccati_falls_back_to_scipy_when_the_doubling_fails(monkeypatch):
+    import ringsim.design.riccati as riccati
+
+    ring = MixedRing(12, (1, 4, 7, 10), *D1)
+    A, B, _ = ring.reduced()
+    Q, R = ring.reduced_weight(0.01, 0.05), 1e-6 * np.eye(4)
+    assert riccati.solve_care(A, B, Q, R).method == "sda"
+    monkeypatch.setattr(riccati, "_MAXIT", 2)  # cannot converge in two steps
+    fallback = riccati.solve_care(A, B, Q, R)
+    assert fallback.method == "scipy" and fallback.iterations == 0
+    monkeypatch.setattr(riccati, "_MAXIT", 60)
+    assert np.abs(fallback.P - riccati.solve_care(A, B, Q, R).P).max() < \
+        1e-9 * np.abs(fallback.P).max()
 
 
 @pytest.mark.parametrize("acc", [(0.1, 1.0), (0.3, 3.0)])
@@ -79,13 +92,14 @@ def test_J1_equals_acc_performance(drivers, acc):
 
 
 def test_reduced_matrices_equal_the_model():
+    """The row-zeroing builder equals T⁺ A T of the full model, for J2 and the ACC loop."""
+    from ringsim.design import acc_reduced
+
     T, Tp = reduction(9)
-    f2 = SetFunction(9, *D1)
-    f1 = SetFunction(9, *D1, objective="J1", ks=0.3, kv=3)
     ring = MixedRing(9, (2, 5, 9), *D1)
-    np.testing.assert_allclose(f2._reduced_matrix([1, 4, 8]), ring.reduced()[0],
-                               rtol=0, atol=1e-14)
-    np.testing.assert_allclose(f1._reduced_matrix([1, 4, 8]),
+    np.testing.assert_allclose(ring.reduced()[0], Tp @ ring.A @ T, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(ring.reduced()[1], Tp @ ring.B, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(acc_reduced(ring, 0.3, 3),
                                Tp @ acc_closed_loop(ring, 0.3, 3) @ T, rtol=0, atol=1e-14)
 
 
@@ -99,8 +113,9 @@ def test_J_is_rotation_invariant():
         assert max(J1) - min(J1) < 1e-12 * abs(J1[0])
     # and the uncached fast path agrees across rotations too
     g = SetFunction(12, *D1, gamma=G3)
-    raw = [g._compute(studies._mask_of(12, Formation(12, (2, 3, 7, 11)).rotate(r).avs))
-           for r in range(12)]
+    from ringsim.model.formation import mask_of
+
+    raw = [g._compute(mask_of(Formation(12, (2, 3, 7, 11)).rotate(r).avs)) for r in range(12)]
     assert max(raw) - min(raw) < 1e-12 * abs(raw[0])
 
 
@@ -156,11 +171,10 @@ def test_greedy_gap_to_exact():
         assert greedy.worst.J >= exact.worst.J - 1e-15
         assert _rel(f(greedy.best.avs), greedy.best.J) < 1e-15
         gaps[k] = (exact.best.J - greedy.best.J) / abs(exact.best.J)
-    print("greedy relative gap, n=12, J2 (0.03,0.15,0.1):", gaps)
-    assert gaps[2] == 0 and gaps[4] == 0  # greedy finds the uniform optimum here
-    # k = 3: greedy ends at {1, 4, 7}, the optimum is {1, 5, 9}: a genuine 1.7 % gap
-    assert 0.01 < gaps[3] < 0.03
-    assert max(gaps.values()) < 0.03
+    print("greedy + swap relative gap, n=12, J2 (0.03,0.15,0.1):", gaps)
+    # the greedy construction alone ends at {1, 4, 7} for k = 3 (1.7 % below the optimum
+    # {1, 5, 9}); the swap search reaches the optimum for every k here
+    assert all(g == 0 for g in gaps.values())
 
 
 def test_auto_method_switches_to_greedy(monkeypatch):

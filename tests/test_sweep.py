@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 
 from ringsim.errors import OptionalDependencyError, ResultFileError, SweepError
-from ringsim.sweep import load_sweep, parse_range, sweep_from_text
-from ringsim.sweepfile import read_sweep, read_trajectory, sweep_table
-from ringsim.sweeprun import run_sweep, summarise
+from ringsim.sweep import load_sweep, sweep_from_text
+from ringsim.config.ranges import parse_range
+from ringsim.sweep.sweepfile import read_sweep, read_trajectory, sweep_table
+from ringsim.sweep import run_sweep, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 RINGSIM = Path(sys.executable).with_name("ringsim")
@@ -94,9 +95,10 @@ def test_parse_range():
     assert values == (0.0, 0.1, 0.2, 0.3, 0.4)  # exact decimals, not 0.30000000000000004
     assert all(isinstance(v, float) for v in values)
     assert parse_range("-2..2:2") == (-2, 0, 2)
+    assert parse_range("8:40:4") == tuple(range(8, 41, 4))  # the older CLI form
     for bad in ("5..1", "1..3:0", "1..3:-1", "a..b", "1-3", "1..2..3"):
-        with pytest.raises(SweepError, match="axes"):
-            parse_range(bad)
+        with pytest.raises(SweepError, match="axes.x"):
+            parse_range(bad, "axes.x", SweepError)
 
 
 def test_expansion_count_order_and_run_ids(tmp_path):
@@ -218,7 +220,7 @@ def test_bad_sweep_file_cli(tmp_path, cli):
 # -- running ---------------------------------------------------------------------------------
 
 def test_serial_equals_direct_simulation_and_designs_shared(tmp_path):
-    from ringsim.simulation import simulate
+    from ringsim.sim.simulation import simulate
 
     s = load_sweep(write(tmp_path, SMALL))
     out = tmp_path / "serial.h5"
@@ -285,7 +287,7 @@ def test_failed_and_collided_runs_are_recorded(tmp_path):
 
 
 def test_save_trajectories(tmp_path):
-    from ringsim.simulation import simulate
+    from ringsim.sim.simulation import simulate
 
     s = load_sweep(write(tmp_path, SMALL))
     out = tmp_path / "traj.h5"
@@ -348,18 +350,15 @@ class _StopAfter:
     name, workers = "stop-after", 1
 
     def __init__(self, count):
-        from ringsim.executors import SerialExecutor
+        from ringsim.parallel import SerialExecutor
 
         self._inner, self._count = SerialExecutor(), count
 
-    def submit(self, fn, *args):
-        return self._inner.submit(fn, *args)
-
-    def as_completed(self, futures):
-        for j, fut in enumerate(self._inner.as_completed(futures)):
+    def imap_unordered(self, fn, tasks, window=None):
+        for j, result in enumerate(self._inner.imap_unordered(fn, tasks)):
             if j == self._count:
                 raise _Interrupt
-            yield fut
+            yield result
 
     def close(self, cancel=False):
         pass

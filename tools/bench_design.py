@@ -13,8 +13,8 @@ import argparse
 import statistics
 import time
 
-from ringsim.formation import platoon, uniform
-from ringsim.linear import MixedRing, cooperative_gain
+from ringsim.model.formation import platoon, uniform
+from ringsim.design import MixedRing, cooperative_gain
 
 CASES = [  # (n, formation, drivers, gamma, target speed-up)
     (12, (4, 9, 10), (0.5, 2.5, 0.5), (0.01, 0.05, 0.1), 100),

@@ -2,9 +2,11 @@
 
 :func:`numpy_simulate` implements the physics of spec section 7 the way it is usually written:
 vectorised over vehicles, a Python loop over time steps, ``K @ x`` for the feedback, a ring
-buffer for the delay. It takes exactly the arguments of :func:`ringsim._kernel.simulate_kernel`
-and fills the same outputs, so the two can be compared array by array. It is independent code
-(no shared helpers with the kernel), which is what makes the comparison worth doing.
+buffer for the delay. It takes the kernel's inputs as flat keyword arguments
+(:func:`flat_from_groups` turns the named groups of :mod:`ringsim.sim._kernel` into them,
+:func:`groups_from_flat` back) and fills the same outputs, so the two can be compared array by
+array. It is independent code (no shared helpers with the kernel), which is what makes the
+comparison worth doing.
 
 Run as a script it builds an n = 40, k = 8 reference-like ring (heterogeneous OVM, uniform
 formation, LQR gain on the nominal linearisation, delay 0.2 s, lag 0.2 +- 0.1 s, saturation,
@@ -26,15 +28,69 @@ _REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if _REPO not in sys.path:
     sys.path.insert(0, _REPO)
 
-__all__ = ["numpy_simulate", "reference_case", "run_kernel", "run_numpy", "main"]
+__all__ = ["numpy_simulate", "reference_case", "run_kernel", "run_numpy", "main",
+           "flat_from_groups", "groups_from_flat", "kernel_flat"]
+
+# flat name -> (group, field) of the kernel's named inputs
+_FLAT = {"p": ("state", "position"), "v": ("state", "velocity"), "a": ("state", "acceleration"),
+         "L": ("veh", "length"), "model": ("veh", "model"), "hdv_par": ("veh", "hdv_par"),
+         "role": ("veh", "role"), "av_index": ("veh", "av_index"), "tau": ("veh", "tau"),
+         "s_eq": ("veh", "s_eq"), "v_eq": ("veh", "v_eq"), "ctrl": ("ctrl", "kind"),
+         "K": ("ctrl", "K"), "acc_gain": ("ctrl", "acc_gain"),
+         "delay_steps": ("ctrl", "delay_steps"), "a_min": ("lim", "a_min"),
+         "a_max": ("lim", "a_max"), "v_max": ("lim", "v_max"),
+         "emergency": ("lim", "emergency_braking"), "saturate_cmd": ("lim", "saturate_commands"),
+         "pert_vehicle": ("pert", "vehicle"), "pert_start": ("pert", "start"),
+         "pert_stop": ("pert", "stop"), "pert_acc": ("pert", "accel"),
+         "noise_vehicle": ("noise", "vehicle"), "noise_w": ("noise", "w"),
+         "dt": ("integ", "dt"), "n_steps": ("integ", "n_steps"), "scheme": ("integ", "scheme"),
+         "log_every": ("integ", "log_every"), "stop_on_collision": ("integ", "stop_on_collision"),
+         "gamma_s": ("weights", "gamma_s"), "gamma_v": ("weights", "gamma_v"),
+         "gamma_u": ("weights", "gamma_u"), "log_p": ("out", "position"),
+         "log_v": ("out", "velocity"), "log_a": ("out", "acceleration"),
+         "log_s": ("out", "spacing"), "log_u": ("out", "command"), "eb_steps": ("out", "eb_steps"),
+         "events": ("out", "events"), "out": ("out", "out")}
+_ORDER = ("state", "veh", "ctrl", "lim", "pert", "noise", "integ", "weights", "out")
+
+
+def flat_from_groups(groups):
+    """The kernel's named groups (a dict, as ``Prepared.groups``) as flat keyword arguments
+    (the same array objects)."""
+    return {name: getattr(groups[g], f) for name, (g, f) in _FLAT.items()}
+
+
+def groups_from_flat(flat):
+    """The kernel's positional arguments (namedtuples built by keyword) from a flat dict;
+    missing noise means none."""
+    from ringsim.sim import _kernel as k
+
+    cls = {"state": k.State, "veh": k.Vehicles, "ctrl": k.Controller, "lim": k.Limits,
+           "pert": k.Perturbations, "noise": k.Noise, "integ": k.Integrator,
+           "weights": k.Weights, "out": k.Outputs}
+    flat = dict(flat)
+    flat.setdefault("noise_vehicle", np.zeros(0, dtype=np.int64))
+    flat.setdefault("noise_w", np.zeros((0, 0)))
+    fields = {g: {} for g in _ORDER}
+    for name, (g, f) in _FLAT.items():
+        fields[g][f] = flat[name]
+    return tuple(cls[g](**fields[g]) for g in _ORDER)
+
+
+def kernel_flat(flat):
+    """Run the kernel on flat arguments (outputs filled in place)."""
+    from ringsim.sim._kernel import simulate_kernel
+
+    simulate_kernel(*groups_from_flat(flat))
+    return flat
 
 
 def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain,
                    delay_steps, tau, s_eq, v_eq, a_min, a_max, v_max, emergency,
                    saturate_cmd, pert_vehicle, pert_start, pert_stop, pert_acc, dt, n_steps,
                    scheme, log_every, stop_on_collision, gamma_s, gamma_v, gamma_u,
-                   log_p, log_v, log_a, log_s, log_u, eb_steps, events, out):
-    """NumPy reimplementation of :func:`ringsim._kernel.simulate_kernel` (same arguments).
+                   log_p, log_v, log_a, log_s, log_u, eb_steps, events, out,
+                   noise_vehicle=None, noise_w=None):
+    """NumPy reimplementation of :func:`ringsim.sim._kernel.simulate_kernel` (flat inputs).
 
     Same contract as the kernel: ``p, v, a`` are updated in place, the preallocated outputs
     are filled, ``out`` gets the same eight scalars. See the kernel's docstring for units and
@@ -42,6 +98,7 @@ def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain
     """
     n = p.shape[0]
     av_index = np.asarray(av_index, dtype=np.int64)
+    noise_vehicle = np.zeros(0, dtype=np.int64) if noise_vehicle is None else noise_vehicle
     is_av = np.asarray(role) == 1
     hdv = ~is_av
     tau = np.asarray(tau, dtype=float)
@@ -97,6 +154,9 @@ def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain
         a_av[no_lag] = u[no_lag]
         a[av_index] = a_av
         acc[av_index] = np.clip(a_av, a_min, a_max)
+        own = acc.copy()  # without the noise: the u-term of the LQ cost
+        if noise_vehicle.size and k < n_steps:
+            acc[noise_vehicle] += noise_w[k]
 
         forced = np.zeros(n, dtype=bool)
         forced_val = np.zeros(n)
@@ -109,8 +169,8 @@ def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain
             with np.errstate(divide="ignore", invalid="ignore"):
                 braking = (v ** 2 - v[lead] ** 2) / (2.0 * s) >= abs(a_min)
             braking &= ~forced
-            acc[braking] = a_min
-        acc[forced] = forced_val[forced]
+            acc[braking] = own[braking] = a_min
+        acc[forced] = own[forced] = forced_val[forced]
         if k < n_steps:  # the final state is only evaluated, its actuator state is kept
             a[braking & is_av] = a_min
             a[forced & is_av] = forced_val[forced & is_av]
@@ -128,7 +188,7 @@ def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain
             event_list.append((k, i, 0))
         eb_prev = braking
         cost += dt * (gamma_s * np.sum(x[:n] ** 2) + gamma_v * np.sum(x[n:] ** 2)
-                      + gamma_u * np.sum(acc[av_index] ** 2))
+                      + gamma_u * np.sum(own[av_index] ** 2))
 
         v_new = np.clip(v + acc * dt, 0.0, v_max)
         if scheme == 0:
@@ -151,6 +211,15 @@ def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain
             event_list.append((k + 1, i, 1))
         if hit.any() and status == 0:
             status, stop_step, stop_vehicle = 1, k + 1, int(np.argmax(hit))
+        if not stop_on_collision and (s_new < 0.0).any():
+            # a collided vehicle is held at zero spacing, at most at its leader's speed
+            for i in range(n):
+                gap = p[i - 1] - p[i] if i > 0 else p[n - 1] + L - p[0]
+                if gap < 0.0:
+                    p[i] = p[i - 1] if i > 0 else p[n - 1] + L
+                    v[i] = min(v[i], v[i - 1])
+                    gap = 0.0
+                s_new[i] = gap
         s = s_new
         min_s, min_v = min(min_s, s.min()), min(min_v, v.min())
         if hit.any() and stop_on_collision:

@@ -19,8 +19,8 @@ import time
 
 import numpy as np
 
-from ringsim.grid import formation_grid
-from ringsim.studies import optimal_formation
+from ringsim.design import formation_grid
+from ringsim.design import optimal_formation
 
 DRIVERS = (0.94, 1.5, 0.9)
 GAMMA = (0.01, 0.05, 0.1)

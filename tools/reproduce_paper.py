@@ -34,11 +34,11 @@ from tqdm import tqdm
 REPO = Path(__file__).resolve().parents[1]
 
 from ringsim import plot  # noqa: E402
-from ringsim.formation import platoon, uniform  # noqa: E402
-from ringsim.grid import formation_grid, size_study  # noqa: E402
-from ringsim.linear import MixedRing, acc_performance, cooperative_gain  # noqa: E402
-from ringsim.studies import SetFunction, pole_invariance  # noqa: E402
-from ringsim.submodular import chain_test, diminishing_returns  # noqa: E402
+from ringsim.model.formation import platoon, uniform  # noqa: E402
+from ringsim.design import formation_grid, size_study  # noqa: E402
+from ringsim.design import MixedRing, acc_performance, cooperative_gain  # noqa: E402
+from ringsim.design import SetFunction, pole_invariance  # noqa: E402
+from ringsim.design import chain_test, diminishing_returns  # noqa: E402
 
 PRESETS = [(0.01, 0.05, 0.1), (0.03, 0.15, 0.1), (0.001, 0.005, 0.1), (0.05, 0.25, 0.1),
            (0.01, 0.05, 1e-6)]
@@ -193,9 +193,8 @@ def poles_section(rep, quick, bar):
 
 
 def sweep_section(rep, quick, workers, bar, force):
-    from ringsim.sweep import load_sweep, sweep_from_text
-    from ringsim.sweepfile import read_sweep
-    from ringsim.sweeprun import run_sweep
+    from ringsim.sweep import load_sweep, run_sweep, sweep_from_text
+    from ringsim.sweep.sweepfile import read_sweep
 
     path = REPO / "scenarios" / "paper_sweep.toml"
     if quick:

@@ -13,11 +13,6 @@ import os
 import sys
 import warnings
 
-# The CLI solves small dense problems (n ≤ a few hundred): threaded BLAS only adds contention
-# (a 79 × 79 Riccati solve took 1.8 s threaded vs 0.05 s single-threaded on a busy machine).
-# Set before numpy is first imported; an explicit user setting wins.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 from ..errors import RingsimError
 from ._common import OneLineParser, emit
 
@@ -46,24 +41,44 @@ def build_parser():
     return parser
 
 
+def _one_line(text, limit=600):
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def main(argv=None):
     """Entry point of the ``ringsim`` console script; returns the exit code."""
+    from ..parallel import single_threaded_blas
+    from ..progress import configure
+
     parser = build_parser()
     args = parser.parse_args(argv)
-    # Numerical warnings (overflow in an ill-posed design, …) are held back: a failing command
-    # prints its one error line only, a succeeding one reports each warning on one line.
-    with warnings.catch_warnings(record=True) as caught:
+    configure(enabled=not getattr(args, "no_progress", False))
+    # The CLI solves small dense problems (n ≤ a few hundred): threaded BLAS only adds
+    # contention (a 79 × 79 Riccati solve took 1.8 s threaded vs 0.05 s single-threaded on a
+    # busy machine).  Numerical warnings (overflow in an ill-posed design, …) are held back: a
+    # failing command prints its one error line only, a succeeding one reports each warning
+    # on one line.
+    with warnings.catch_warnings(record=True) as caught, single_threaded_blas():
         warnings.simplefilter("default")
         try:
             result = args.func(args)
         except RingsimError as exc:
-            print(f"ringsim {args.command}: error: {exc}", file=sys.stderr)
+            print(f"ringsim {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+            return 2
+        except RecursionError:
+            print(f"ringsim {args.command}: error: the input is nested too deeply",
+                  file=sys.stderr)
             return 2
         except KeyboardInterrupt:
             print(f"ringsim {args.command}: interrupted", file=sys.stderr)
             return 130
+        finally:
+            configure(enabled=False)
     for w in caught:
-        print(f"ringsim {args.command}: warning: {w.message}", file=sys.stderr)
+        if issubclass(w.category, ResourceWarning):
+            continue  # unclosed sockets of third-party clients (Dask) are not the user's
+        print(f"ringsim {args.command}: warning: {_one_line(w.message)}", file=sys.stderr)
     if result is not None:
         try:
             emit(result, args)

@@ -60,21 +60,18 @@ def id_list(text):
 
 
 def value_range(text):
-    """argparse type: ``start:stop:step`` (inclusive of stop) or a comma-separated list."""
+    """argparse type: a range ``A..B[:STEP]`` (or ``A:B:STEP``, inclusive of B) or a
+    comma-separated list (the range syntax of :mod:`ringsim.config.ranges`)."""
+    from ..config.ranges import is_range, parse_range
+    from ..errors import ParameterError
+
     try:
-        if ":" in text:
-            parts = [float(x) for x in text.split(":")]
-            if len(parts) != 3 or parts[2] <= 0:
-                raise ValueError
-            start, stop, step = parts
-            count = int(math.floor((stop - start) / step + 1e-9)) + 1
-            if count < 1:
-                raise ValueError
-            return tuple(float(round(start + i * step, 12)) for i in range(count))
+        if is_range(text):
+            return tuple(float(v) for v in parse_range(text, "range"))
         return tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected start:stop:step with step > 0 and "
-                                         f"stop >= start, or a comma list, got {text!r}") from None
+    except (ValueError, ParameterError):
+        raise argparse.ArgumentTypeError(f"expected a range A..B:STEP (e.g. 8..40:4) or a "
+                                         f"comma list, got {text!r}") from None
 
 
 def add_json(parser):
@@ -115,7 +112,7 @@ _IDM_FLAGS = {"idm_a": "a", "idm_b": "b", "v0": "v0", "s0": "s0", "headway": "T"
 
 def driver_model(args):
     """The nominal :class:`OVM` / :class:`IDM` from ``--hdv`` options (scalars only)."""
-    from ..carfollow import hdv_model
+    from ..model.carfollow import hdv_model
     from ..errors import ParameterError
 
     name = args.hdv or "ovm"

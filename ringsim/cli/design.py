@@ -28,7 +28,7 @@ def register(sub):
 
 def run(args):
     from ..errors import ParameterError
-    from ..linear import MixedRing, acc_performance, cooperative_gain
+    from ..design import MixedRing, acc_performance, cooperative_gain
 
     coeffs, inputs = driver_coefficients(args)
     ring = MixedRing(args.n, args.avs, *coeffs)
@@ -50,7 +50,7 @@ def run(args):
     out = {**base, "controller": "h2", "method": d.method, "gamma": list(d.gamma), "J": d.J,
            "h2_squared": d.h2_squared, "max_real_pole": d.max_real_pole, "K": d.K}
     if args.output:
-        from ..gainsfile import write_gains
+        from ..design.gainsfile import write_gains
 
         write_gains(args.output, d, force=args.force,
                     **{k: v for k, v in inputs.items() if v is not None})

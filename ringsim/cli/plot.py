@@ -47,10 +47,10 @@ def register(sub):
 
 
 def _output(args, default_stem):
-    from .._h5util import check_writable
+    from ..io.atomic import check_output
 
     path = Path(args.output) if args.output else Path(f"{default_stem}-{args.kind}.png")
-    return check_writable(path, args.force)
+    return check_output(path, args.force)
 
 
 def run(args):
@@ -66,27 +66,27 @@ def run(args):
     out = _output(args, stem)
     written = {}
     if args.kind in ("trajectories", "ring"):
-        from ..runfile import read_run
+        from ..sim.runfile import read_run
 
         run_ = read_run(args.file)
         fig = plot.trajectories(run_) if args.kind == "trajectories" else \
             plot.ring_snapshot(run_, time=args.time)
         if args.animate:
-            from .._h5util import check_writable
+            from ..io.atomic import check_output
 
-            check_writable(args.animate, args.force)
+            check_output(args.animate, args.force)
             written["animation"] = str(plot.animate_ring(run_, args.animate))
     elif args.kind == "sweep":
-        from ..sweepfile import read_sweep
+        from ..sweep.sweepfile import read_sweep
 
         table, avs, x = plot.sweep_table_for_plot(read_sweep(args.file))
         fig = plot.sweep_comparison(table, avs=avs, x=x)
     elif args.kind == "grid":
-        from ..grid import read_formation_grid
+        from ..design.studyfiles import read_formation_grid
 
         fig = plot.grid_classes(read_formation_grid(args.file))
     elif args.kind == "size":
-        from ..grid import read_size_study
+        from ..design.studyfiles import read_size_study
 
         fig = plot.size_study(read_size_study(args.file))
     elif args.kind == "poles":
@@ -99,8 +99,8 @@ def run(args):
 
 def _poles_figure(args):
     from .. import plot
-    from ..formation import platoon, uniform
-    from ..linear import MixedRing, acc_performance, cooperative_gain
+    from ..model.formation import platoon, uniform
+    from ..design import MixedRing, acc_performance, cooperative_gain
 
     coeffs, _ = driver_coefficients(args)
     formations = args.avs or [f.avs for f in (platoon(args.n, args.k), uniform(args.n, args.k))]
@@ -116,8 +116,7 @@ def _poles_figure(args):
 
 def _chains_figure(args):
     from .. import plot
-    from ..studies import SetFunction
-    from ..submodular import chain_test
+    from ..design import SetFunction, chain_test
 
     coeffs, _ = driver_coefficients(args)
     if args.acc:

@@ -29,7 +29,7 @@ def register(sub):
 
 def _essentials(scenario):
     """Scenario facts worth a line each (shared by ``run`` and ``show``)."""
-    from ..formation import classify
+    from ..model.formation import classify
 
     avs = list(scenario.avs)
     it = scenario.integrator
@@ -48,13 +48,13 @@ def _metrics(metrics):
 
 
 def run(args):
-    from ..scenario import load_scenario
-    from ..simulation import simulate
+    from ..sim.scenariofile import load_scenario
+    from ..sim.simulation import simulate
 
     if args.output:
-        from .._h5util import check_writable
+        from ..io.atomic import check_output
 
-        check_writable(args.output, args.force)  # fail before the work, not after
+        check_output(args.output, args.force)  # fail before the work, not after
     scenario = load_scenario(args.scenario, args.overrides)
     result = simulate(scenario, progress=args.progress)
     out = {"scenario": str(args.scenario), **_essentials(scenario),
@@ -64,7 +64,7 @@ def run(args):
     if collisions:
         out["first_collision"] = {"time": collisions[0].time, "vehicle": collisions[0].vehicle}
     if args.output:
-        from ..runfile import write_run
+        from ..sim.runfile import write_run
 
         write_run(args.output, result, force=args.force)
     out["output"] = str(args.output) if args.output else None
@@ -72,7 +72,7 @@ def run(args):
 
 
 def show(args):
-    from ..runfile import run_info
+    from ..sim.runfile import run_info
 
     info = run_info(args.path)
     attrs = info["attrs"]

@@ -120,13 +120,13 @@ def _parallel_args(p):
 def _check_output(args):
     """Refuse an existing or unwritable ``-o`` before the study runs, not after."""
     if args.output:
-        from .._h5util import check_writable
+        from ..io.atomic import check_output
 
-        check_writable(args.output, args.force)
+        check_output(args.output, args.force)
 
 
 def _workers(args):
-    from ..executors import cpu_count
+    from ..parallel import cpu_count
 
     return args.workers if args.workers is not None else cpu_count()
 
@@ -155,7 +155,7 @@ def _describe(f):
 
 
 def run_formation(args):
-    from ..studies import SetFunction, optimal_for
+    from ..design import SetFunction, optimal_for
 
     coeffs, _ = driver_coefficients(args)
     f = SetFunction(args.n, *coeffs, **_objective(args))
@@ -163,7 +163,7 @@ def run_formation(args):
     out = {**_describe(f), "k": r.k, "method": r.method, "n_classes": r.n_classes,
            "n_evaluated": r.n_evaluated, "best": r.best.as_dict(), "worst": r.worst.as_dict()}
     if args.table:
-        from ..formation import classify
+        from ..model.formation import classify
 
         if args.json:
             out["table"] = [{"avs": list(c), "class": classify(f.n, c), "J": J}
@@ -175,7 +175,8 @@ def run_formation(args):
 
 def run_grid(args):
     from ..errors import ParameterError
-    from ..grid import formation_grid, write_formation_grid
+    from ..design.grid import formation_grid
+    from ..design.studyfiles import write_formation_grid
 
     if args.hdv not in (None, "ovm"):
         raise ParameterError("formation-grid sweeps the OVM; --hdv must be ovm")
@@ -210,8 +211,8 @@ def run_grid(args):
 
 def run_submodularity(args):
     from ..errors import ParameterError
-    from ..studies import SetFunction
-    from ..submodular import EXHAUSTIVE_MAX_N, chain_test, diminishing_returns
+    from ..design import SetFunction, chain_test, diminishing_returns
+    from ..design.submodular import EXHAUSTIVE_MAX_N
 
     if args.chains < 0:
         raise ParameterError(f"--chains must be >= 0, got {args.chains}")
@@ -253,7 +254,7 @@ def _violation(v):
 
 def run_poles(args):
     from ..errors import ParameterError
-    from ..studies import pole_invariance
+    from ..design import pole_invariance
 
     if args.acc is not None and args.gamma is not None:
         raise ParameterError("give --acc (ACC loop) or --gamma (cooperative loop), not both")
@@ -268,7 +269,8 @@ def run_poles(args):
 
 
 def run_size(args):
-    from ..grid import size_study, write_size_study
+    from ..design.grid import size_study
+    from ..design.studyfiles import write_size_study
 
     coeffs, inputs = driver_coefficients(args)
     _check_output(args)

@@ -44,6 +44,13 @@ def register(sub):
                             "finished file, check it and report it complete")
     again.add_argument("--force", action="store_true",
                        help="overwrite a finished sweep file / discard an interrupted one")
+    p.add_argument("--connect-timeout", type=float, default=None, metavar="SECONDS",
+                   help="seconds to wait for the Dask scheduler (default 5)")
+    p.add_argument("--dashboard", action="store_true",
+                   help="with --dask-local: serve the Dask dashboard (on a free port)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress report on stderr (a bar on a terminal, a line every "
+                        "few seconds otherwise)")
     p.add_argument("--save-trajectories", action="store_true",
                    help="store position and velocity of every run under runs/<run_id>/")
     p.add_argument("--plot", action="store_true",
@@ -55,35 +62,45 @@ def register(sub):
 
 
 def run(args):
-    from ..sweep import load_sweep
-    from ..sweeprun import format_summary, run_sweep
+    from ..parallel import CONNECT_TIMEOUT
+    from ..sweep import format_summary, load_sweep, run_sweep
 
     sweep = load_sweep(args.sweep)
     stem = Path(args.sweep).stem
-    output = args.output or (Path(stem) / f"{stem}.h5" if args.plot else f"{stem}.h5")
-    if args.plot:  # refuse existing figures now, not after the sweep
-        from .._h5util import check_writable
+    output = Path(args.output or (Path(stem) / f"{stem}.h5" if args.plot else f"{stem}.h5"))
+    if args.plot:  # a command that writes a folder: create it, and refuse existing figures
+        from ..io.atomic import check_output, make_folder
         from ..plot import sweep_figure_paths
 
-        for path in sweep_figure_paths(sweep, Path(output).parent):
-            check_writable(path, args.force)
+        make_folder(output.parent)
+        for path in sweep_figure_paths(sweep, output.parent):
+            check_output(path, args.force, what="figure")
     try:
         r = run_sweep(sweep, output, workers=args.workers, scheduler=args.scheduler,
                       dask_local=args.dask_local, resume=args.resume, force=args.force,
-                      save_trajectories=args.save_trajectories)
+                      save_trajectories=args.save_trajectories,
+                      connect_timeout=args.connect_timeout or CONNECT_TIMEOUT,
+                      dashboard=args.dashboard)
     except KeyboardInterrupt:
         if Path(f"{output}.work").is_dir():
             print(f"ringsim sweep: the finished runs are kept in {output}.work/; continue "
                   f"with --resume", file=sys.stderr)
         raise
-    status = ("already complete (nothing to run)" if r.already_complete
-              else f"complete: {r.ran} simulated now, {r.reused} from the interrupted sweep")
+    if r.already_complete:
+        status = "already complete: nothing was left to run"
+    elif r.ran == 0:
+        status = "complete: nothing was left to run (every run was in the journal)"
+    else:
+        status = f"complete: {r.ran} simulated now, {r.reused} from the interrupted sweep"
     out = {"sweep": str(args.sweep), "output": str(r.path), "status": status,
            "runs": r.n_runs, "ran": r.ran, "reused": r.reused, "failed": r.failed,
-           "collided": r.collided, "designs": r.designs, "executor": r.executor,
-           "wall_time": r.wall_time,
-           "runs_per_s": r.ran / r.wall_time if r.ran and r.wall_time > 0 else None,
-           "summary": r.summary}
+           "collided": r.collided, "designs": r.designs}
+    if r.ran:
+        out.update(executor=r.executor, wall_time=round(r.wall_time, 3),
+                   runs_per_s=round(r.ran / r.wall_time, 1) if r.wall_time > 0 else None)
+    if r.skipped_lines:
+        out["skipped_journal_lines"] = r.skipped_lines
+    out["summary"] = r.summary
     if args.plot:
         from ..plot import sweep_figures
 

@@ -1,0 +1,127 @@
+"""``dotted.key = value`` overrides of a TOML document (``--set`` and sweep axes).
+
+An override is a string ``"key=value"`` (the value is TOML; a bare word that is not valid TOML
+is taken as a string; an empty value removes the key, back to its default) or an already
+parsed pair ``(key, value)``.  ``perturbation.N.key`` addresses the N-th perturbation (1-based;
+N = count + 1 appends one).  Keys that replace each other (:data:`EXCLUSIVE_KEYS`: ``av.ids``
+vs ``av.formation``/``count``/``start``, ``ring.length`` vs ``ring.v_eq``) drop their
+counterpart from the same table, and :func:`apply_overrides` reports every key it dropped so
+the caller can say so.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+
+from ..errors import ScenarioError
+from .toml import MAX_DEPTH, check_depth
+
+__all__ = ["apply_overrides", "parse_value", "EXCLUSIVE_KEYS"]
+
+#: Setting the key on the left removes the keys on the right from the same table.
+EXCLUSIVE_KEYS = {("av", "ids"): ("formation", "count", "start"),
+                  ("av", "formation"): ("ids",), ("av", "count"): ("ids",),
+                  ("av", "start"): ("ids",),
+                  ("ring", "length"): ("v_eq",), ("ring", "v_eq"): ("length",)}
+
+
+def parse_value(text):
+    """A TOML value from override text; a bare word that is not TOML is a string."""
+    text = text.strip()
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text  # a bare word such as idm or acc: a string
+    except RecursionError:
+        raise ScenarioError(f"override value {text[:40]!r}... nests arrays or tables too "
+                            f"deeply (at most {MAX_DEPTH})") from None
+
+
+def _parse(item):
+    """``(parts, value)`` of a ``"key=value"`` string or a ``(key, value)`` pair."""
+    if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str):
+        key, value, text = item[0], item[1], None
+    elif isinstance(item, str) and "=" in item:
+        key, text = item.split("=", 1)
+        value = None if text.strip() == "" else parse_value(text)
+    else:
+        raise ScenarioError(f"override {item!r} must look like key=value, e.g. av.delay=0.1")
+    parts = tuple(p.strip() for p in key.strip().split("."))
+    if not all(parts):
+        raise ScenarioError(f"override {item!r}: malformed key {key.strip()!r}")
+    if len(parts) > MAX_DEPTH:
+        raise ScenarioError(f"override key {key.strip()[:60]!r}...: more than {MAX_DEPTH} "
+                            f"parts")
+    if isinstance(value, (dict, list)):
+        check_depth(value, ".".join(parts))
+    return parts, value
+
+
+def apply_overrides(d, overrides, replaced=None):
+    """Copy of the document ``d`` with the overrides applied.
+
+    Parameters
+    ----------
+    d : dict
+        A parsed document (not modified).
+    overrides : str, or list of str or of (key, value) pairs
+    replaced : list, optional
+        Receives ``(key, [removed keys])`` for every override that removed its exclusive
+        counterparts (``--set ring.length=900`` on a file with ``v_eq``:
+        ``("ring.length", ["ring.v_eq"])``).
+
+    Raises :class:`ScenarioError` for a malformed override; unknown keys are reported by the
+    validation of the result.
+    """
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    if not isinstance(overrides, (list, tuple)):
+        raise ScenarioError(f"overrides must be a list of \"key=value\" strings, got "
+                            f"{type(overrides).__name__}")
+    items = [_parse(item) for item in overrides]
+    d = copy.deepcopy(d)
+    for parts, value in items:
+        key = ".".join(parts)
+        if parts[0] == "perturbation" and len(parts) > 1:
+            if len(parts) != 3:
+                raise ScenarioError(f"override {key!r}: give perturbation.N.key (N from 1) "
+                                    f"or perturbation = [...]")
+            table = _perturbation_slot(d, parts[1], key)
+        else:
+            table = d
+            for j, part in enumerate(parts[:-1]):
+                node = table.setdefault(part, {})
+                if not isinstance(node, dict):
+                    raise ScenarioError(f"override {key!r}: {'.'.join(parts[:j + 1])} is "
+                                        f"not a table")
+                table = node
+        last = parts[-1]
+        if value is None:
+            table.pop(last, None)
+            continue
+        table[last] = value
+        dropped = [f"{parts[0]}.{other}" for other in EXCLUSIVE_KEYS.get(parts, ())
+                   if table.pop(other, None) is not None]
+        if dropped and replaced is not None:
+            replaced.append((key, dropped))
+    return d
+
+
+def _perturbation_slot(d, number, key):
+    perts = d.setdefault("perturbation", [])
+    if isinstance(perts, dict):
+        perts = d["perturbation"] = [perts]
+    if not isinstance(perts, list):
+        raise ScenarioError(f"override {key!r}: perturbation is not an array of tables")
+    try:
+        index = int(number)
+    except ValueError:
+        raise ScenarioError(f"override {key!r}: perturbations are addressed as "
+                            f"perturbation.N.key with N = 1, 2, ...") from None
+    if not 1 <= index <= len(perts) + 1:
+        raise ScenarioError(f"override {key!r}: perturbation.{index} does not exist (the "
+                            f"scenario has {len(perts)}; N = {len(perts) + 1} appends one)")
+    if index == len(perts) + 1:
+        perts.append({})
+    return perts[index - 1]

@@ -1,0 +1,106 @@
+"""The gains file: a cooperative design written by ``ringsim design -o``, read by the simulator.
+
+Layout (HDF5 format ``ringsim-gains``): ``K`` (``av`` × ``state``; 1/s² on the spacing
+columns, 1/s on the speed columns), the reduced closed-loop poles (``poles_real`` [1/s],
+``poles_imag`` [rad/s]), the ``av`` and ``state`` dimension scales, and every design input as a
+root attribute: ``n``, ``avs``, ``alpha1..3``, ``gamma``, ``method``, ``J``, ``h2_squared``,
+``max_real_pole`` and how the drivers were obtained (the HDV model and its equilibrium).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ResultFileError
+from ..io.hdf5 import (add_dataset, as_str, atomic_h5, open_checked, read_array, read_attr,
+                       write_root_attrs)
+
+__all__ = ["write_gains", "read_gains", "Gains"]
+
+FORMAT = "ringsim-gains"
+FORMAT_VERSION = 1
+
+
+def write_gains(path, design, force=False, **inputs):
+    """Write a :class:`~ringsim.linear.CooperativeDesign` to ``path`` (HDF5, atomic).
+
+    Parameters
+    ----------
+    design : CooperativeDesign
+    force : bool
+        Overwrite an existing file.
+    **inputs
+        Further design inputs stored as root attributes (e.g. the HDV model and equilibrium).
+    """
+    ring = design.ring
+    with atomic_h5(path, force=force) as f:
+        write_root_attrs(
+            f, FORMAT, FORMAT_VERSION, n=ring.n, avs=np.asarray(ring.avs, dtype=np.int64),
+            alpha1=ring.alpha1, alpha2=ring.alpha2, alpha3=ring.alpha3,
+            gamma=np.asarray(design.gamma), method=design.method, J=design.J,
+            h2_squared=design.h2_squared, max_real_pole=design.max_real_pole,
+            **{k: v for k, v in inputs.items() if v is not None})
+        f.create_dataset("av", data=np.asarray(ring.avs, dtype=np.int64)).attrs["units"] = "1"
+        f["av"].attrs["long_name"] = "AV id (1-based), row of K"
+        state = np.arange(1, 2 * ring.n + 1, dtype=np.int64)
+        f.create_dataset("state", data=state).attrs["units"] = "1"
+        f["state"].attrs["long_name"] = ("state index: 1..n spacing errors of vehicles 1..n, "
+                                         "n+1..2n speed errors")
+        add_dataset(f, "K", design.K, units="1/s^2 (spacing columns), 1/s (speed columns)",
+                    dims=("av", "state"), description="full-state gain, u = -K x")
+        add_dataset(f, "poles_real", design.poles.real, units="1/s")
+        add_dataset(f, "poles_imag", design.poles.imag, units="rad/s")
+
+
+@dataclass(frozen=True)
+class Gains:
+    """A gain read from a gains file.
+
+    Attributes
+    ----------
+    K : ndarray, shape (k, 2n)
+    n : int
+    avs : tuple of int
+    attrs : dict
+        Every root attribute (design inputs).
+    """
+
+    K: np.ndarray
+    n: int
+    avs: tuple
+    attrs: dict
+
+
+def read_gains(path):
+    """Read a gains file written by :func:`write_gains`, checked against the format.
+
+    Returns
+    -------
+    Gains
+
+    Raises
+    ------
+    ResultFileError
+        Not a gains file, or an attribute or dataset of the wrong type or shape (named).
+    """
+    path = Path(path)
+    where = f"gains file {path}"
+    with open_checked(path, FORMAT, "gains file") as f:
+        n = read_attr(f, "n", "int", where)
+        if n < 2:
+            raise ResultFileError(f"{where}: attribute 'n' must be an integer >= 2, got {n}")
+        avs = read_attr(f, "avs", "ints", where)
+        if avs.size == 0 or np.any(avs < 1) or np.any(avs > n) or np.unique(avs).size != avs.size:
+            raise ResultFileError(f"{where}: attribute 'avs' must be distinct vehicle ids in "
+                                  f"1..{n}, got {avs.tolist()[:10]}")
+        K = read_array(f, "K", "f", (avs.size, 2 * n), where)
+        attrs = {k: (as_str(v) if isinstance(v, (bytes, str)) else v) for k, v in f.attrs.items()}
+    if not np.all(np.isfinite(K)):
+        bad = np.argwhere(~np.isfinite(K))[0]
+        raise ResultFileError(f"{where}: dataset 'K' must be finite; K[{bad[0]}, {bad[1]}] is "
+                              f"{K[tuple(bad)]}")
+    K.setflags(write=False)
+    return Gains(K=K, n=n, avs=tuple(int(i) for i in avs), attrs=attrs)

@@ -1,0 +1,219 @@
+"""Optimal and worst formations of k AVs (spec §6): exhaustive over rotation classes, or a
+greedy construction refined by pairwise-swap local search for rings too large to enumerate."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import validate
+from ..errors import DesignError, ParameterError
+from ..model.formation import (Formation, check_count, ids_of, mask_of, necklace_count,
+                               rotation_classes)
+from .setfunction import SetFunction
+
+__all__ = ["ScoredFormation", "OptimalFormation", "optimal_formation", "optimal_for",
+           "SEARCH_METHODS", "GREEDY_THRESHOLD", "EXHAUSTIVE_LIMIT"]
+
+SEARCH_METHODS = ("auto", "exhaustive", "greedy")
+
+GREEDY_THRESHOLD = 200_000
+"""``method="auto"`` enumerates exhaustively while ``C(n−1, k−1)`` is at most this."""
+
+EXHAUSTIVE_LIMIT = 20_000_000
+"""``method="exhaustive"`` refuses rings with more subsets than this (hours of Riccati solves)."""
+
+
+@dataclass(frozen=True)
+class ScoredFormation:
+    """A formation with its objective value.
+
+    Attributes
+    ----------
+    formation : Formation
+        Rotation-class representative (canonical ids).
+    J : float
+        Objective value [s³/m²].
+    """
+
+    formation: Formation
+    J: float
+
+    @property
+    def avs(self):
+        """AV ids (1-based)."""
+        return self.formation.avs
+
+    @property
+    def kind(self):
+        """``"platoon"``, ``"uniform"`` or ``"abnormal"``."""
+        return self.formation.kind
+
+    def as_dict(self):
+        """``{"avs", "class", "J"}`` (the CLI's output)."""
+        return {"avs": list(self.avs), "class": self.kind, "J": self.J}
+
+
+@dataclass(frozen=True, eq=False)
+class OptimalFormation:
+    """Result of :func:`optimal_formation`.
+
+    Attributes
+    ----------
+    best, worst : ScoredFormation
+        Largest and smallest J among the formations examined (first in lexicographic order
+        of representatives on exact ties).
+    table : tuple of (tuple of int, float)
+        Every rotation-class representative with its J, lexicographic order (exhaustive only;
+        empty for greedy).  NaN marks an undefined J.
+    n_classes : int
+        Number of rotation classes of k-subsets (Burnside's count).
+    n_evaluated : int
+        Distinct rotation classes whose J was computed by this search.
+    method : {"exhaustive", "greedy"}
+        ``"greedy"`` is the greedy construction followed by the pairwise-swap local search.
+    function : SetFunction
+        The objective and its inputs.
+    k : int
+    """
+
+    best: ScoredFormation
+    worst: ScoredFormation
+    table: tuple
+    n_classes: int
+    n_evaluated: int
+    method: str
+    function: SetFunction
+    k: int
+
+
+def optimal_formation(ring, k, *coefficients, gamma=None, objective="J2", ks=None, kv=None,
+                      method="auto"):
+    """Best and worst formation of ``k`` AVs on a ring (spec §6).
+
+    Parameters
+    ----------
+    ring : MixedRing or int
+        The drivers (a :class:`~ringsim.design.ring.MixedRing`, formation ignored), or the
+        ring size ``n`` followed by ``alpha1, alpha2, alpha3``.
+    k : int
+        Number of AVs, ``1 <= k <= n``.
+    *coefficients : float
+        ``alpha1, alpha2, alpha3`` when ``ring`` is ``n``.
+    gamma, objective, ks, kv
+        As for :class:`SetFunction`.
+    method : {"auto", "exhaustive", "greedy"}
+        ``"exhaustive"`` evaluates one representative per rotation class; ``"greedy"`` starts
+        from vehicle 1 (every single AV is equivalent), adds the vehicle that raises (for
+        ``best``) or lowers (for ``worst``) J most, ``k − 1`` times, then swaps one AV for one
+        HDV while that improves J — a heuristic with no optimality guarantee (J2 is not
+        submodular).  ``"auto"`` is exhaustive while ``C(n − 1, k − 1) <= GREEDY_THRESHOLD``.
+
+    Returns
+    -------
+    OptimalFormation
+    """
+    f = SetFunction(ring, *coefficients, objective=objective, gamma=gamma, ks=ks, kv=kv)
+    return optimal_for(f, k, method)
+
+
+def resolve_method(n, k, method):
+    """``"exhaustive"`` or ``"greedy"`` for ``method`` (``"auto"`` decided by the size)."""
+    validate.choice("method", method, SEARCH_METHODS)
+    if method == "auto":
+        return "exhaustive" if math.comb(n - 1, k - 1) <= GREEDY_THRESHOLD else "greedy"
+    if method == "exhaustive" and math.comb(n - 1, k - 1) > EXHAUSTIVE_LIMIT:
+        raise ParameterError(f"exhaustive search over C({n - 1}, {k - 1}) = "
+                             f"{math.comb(n - 1, k - 1):.3g} subsets is beyond "
+                             f"{EXHAUSTIVE_LIMIT:.0e}; use method 'greedy' (or 'auto')")
+    return method
+
+
+def optimal_for(f, k, method="auto"):
+    """:func:`optimal_formation` for an existing :class:`SetFunction` ``f`` (reuses its cache).
+
+    Parameters
+    ----------
+    f : SetFunction
+    k : int
+    method : {"auto", "exhaustive", "greedy"}
+
+    Returns
+    -------
+    OptimalFormation
+    """
+    if not isinstance(f, SetFunction):
+        raise ParameterError(f"f must be a SetFunction, got {type(f).__name__}")
+    n = f.n
+    k = check_count(n, k)
+    method = resolve_method(n, k, method)
+    before = f.evaluated
+    if method == "exhaustive":
+        classes = rotation_classes(n, k)
+        values = np.array([f.value(mask_of(c))[0] for c in classes])
+        best, worst = _extremes(f, classes, values)
+        table = tuple(zip(classes, values.tolist()))
+    else:
+        best = _local_search(f, _greedy(f, k, +1), +1)
+        worst = _local_search(f, _greedy(f, k, -1), -1)
+        table = ()
+    return OptimalFormation(best=best, worst=worst, table=table,
+                            n_classes=necklace_count(n, k), n_evaluated=f.evaluated - before,
+                            method=method, function=f, k=k)
+
+
+def _extremes(f, classes, values):
+    ok = np.isfinite(values)
+    if not ok.any():
+        raise DesignError(f"{f.objective} is undefined for every formation of "
+                          f"{len(classes[0])} AVs: {f.value(mask_of(classes[0]))[1]}")
+    idx = np.flatnonzero(ok)
+    b = idx[np.argmax(values[idx])]  # argmax/argmin return the first of exact ties
+    w = idx[np.argmin(values[idx])]
+    return (ScoredFormation(Formation(f.n, classes[b]), float(values[b])),
+            ScoredFormation(Formation(f.n, classes[w]), float(values[w])))
+
+
+def _greedy(f, k, sign):
+    """Mask built by adding, k − 1 times, the vehicle that improves ``sign · J`` most."""
+    n, mask = f.n, 1
+    for _ in range(k - 1):
+        best_val, best_mask = -math.inf, None
+        for e in range(n):
+            if mask >> e & 1:
+                continue
+            value = f.value(mask | 1 << e)[0]
+            if np.isfinite(value) and sign * value > best_val:  # ties: smallest id wins
+                best_val, best_mask = sign * value, mask | 1 << e
+        if best_mask is None:
+            raise DesignError(f"greedy search: {f.objective} is undefined for every "
+                              f"extension of AVs {list(ids_of(mask))}")
+        mask = best_mask
+    return mask
+
+
+def _local_search(f, mask, sign):
+    """Best-improvement pairwise swaps (one AV for one HDV) from ``mask`` until none improves
+    ``sign · J``; the result as a canonical :class:`ScoredFormation`."""
+    n = f.n
+    value, reason = f.value(mask)
+    if reason is not None:
+        raise DesignError(reason)
+    while True:
+        best_val, best_mask = sign * value, None
+        for a in range(n):
+            if not mask >> a & 1:
+                continue
+            for b in range(n):
+                if mask >> b & 1:
+                    continue
+                cand = (mask & ~(1 << a)) | (1 << b)
+                v = f.value(cand)[0]
+                if np.isfinite(v) and sign * v > best_val:  # strict: no cycling on ties
+                    best_val, best_mask = sign * v, cand
+        if best_mask is None:
+            break
+        mask, value = best_mask, sign * best_val
+    return ScoredFormation(Formation(n, ids_of(mask)).canonical(), float(value))

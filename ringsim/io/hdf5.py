@@ -1,0 +1,222 @@
+"""HDF5 plumbing shared by every ringsim file: atomic writes, root attributes, labelled axes,
+checksums, and reading that validates what it reads.
+
+Writing: :func:`atomic_h5` writes a temporary file renamed into place when complete (see
+:mod:`ringsim.io.atomic`); :func:`add_dataset` gives every dataset a ``units`` attribute,
+attaches dimension scales by name (so xarray with engine ``h5netcdf`` labels the axes) and
+stores every non-scalar numeric dataset chunked with HDF5's fletcher32 checksum, so corruption
+on disk is detected when the data is read (:func:`read_array` turns the checksum failure into a
+:class:`~ringsim.errors.ResultFileError` naming the dataset).  HDF5 cannot filter scalar
+datasets or variable-length strings, so those have no checksum.
+
+Reading: :func:`open_checked` opens a file after checking its ``format`` attribute; the
+``read_*`` helpers check the type and shape of what they read and name the dataset or
+attribute in every error, so a hostile or damaged file is one clear message.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..errors import ResultFileError
+from .atomic import atomic_path, file_kind
+
+__all__ = ["atomic_h5", "write_root_attrs", "add_dataset", "check_format", "open_checked",
+           "as_str", "read_attr", "read_array", "read_json_attr", "FILTERS"]
+
+#: Storage options of every non-scalar dataset: chunked with the fletcher32 checksum.
+FILTERS = {"fletcher32": True}
+
+
+@contextlib.contextmanager
+def atomic_h5(path, force=False):
+    """Open a temporary HDF5 file that becomes ``path`` when the block ends without error."""
+    with atomic_path(path, force=force) as tmp:
+        with h5py.File(tmp, "w") as f:
+            yield f
+
+
+def write_root_attrs(f, fmt, version, **attrs):
+    """Format name and version, software version, creation time and extra attributes."""
+    from .. import __version__
+
+    f.attrs["format"] = fmt
+    f.attrs["format_version"] = version
+    f.attrs["software"] = "ringsim"
+    f.attrs["software_version"] = __version__
+    f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    for key, value in attrs.items():
+        f.attrs[key] = value
+
+
+def add_dataset(group, name, data, units, dims=None, description=None, **kwargs):
+    """Create a dataset with a ``units`` attribute, attaching dimension scales by name.
+
+    Parameters
+    ----------
+    dims : sequence of str, optional
+        Names of existing 1-D datasets in ``group`` that are (or become) dimension scales of
+        each axis, so xarray (engine ``h5netcdf``) labels the axes.
+    **kwargs
+        Passed to ``create_dataset`` (``dtype``, …).  Non-scalar, non-empty datasets get the
+        fletcher32 checksum unless ``fletcher32=False`` is given.
+    """
+    arr = np.asarray(data) if not isinstance(data, np.ndarray) else data
+    dtype = kwargs.get("dtype", arr.dtype)
+    text = arr.dtype == object or h5py.check_string_dtype(np.dtype(dtype)) is not None
+    if arr.ndim > 0 and arr.size > 0 and not text:  # HDF5 filters no variable-length text
+        for key, value in FILTERS.items():
+            kwargs.setdefault(key, value)
+    ds = group.create_dataset(name, data=data, **kwargs)
+    ds.attrs["units"] = units
+    if description:
+        ds.attrs["long_name"] = description
+    for axis, dim in enumerate(dims or ()):
+        scale = group[dim]
+        if not scale.is_scale:
+            scale.make_scale(dim)
+        ds.dims[axis].attach_scale(scale)
+    return ds
+
+
+def as_str(value):
+    """Attribute value as ``str`` (h5py may return bytes)."""
+    return value.decode("utf-8", "replace") if isinstance(value, bytes) else str(value)
+
+
+def check_format(f, fmt, path=""):
+    """Raise :class:`ResultFileError` unless ``f`` is a ringsim file of format ``fmt``."""
+    found = f.attrs.get("format")
+    if isinstance(found, bytes):
+        found = found.decode("utf-8", "replace")
+    if not isinstance(found, str) or found != fmt:
+        shown = found if isinstance(found, str) else type(found).__name__
+        raise ResultFileError(f"{path or f.filename} is not a {fmt} file (its format "
+                              f"attribute is {str(shown)[:40]!r})")
+
+
+def open_checked(path, fmt, kind):
+    """Open ``path`` read-only after checking it is a regular HDF5 file of format ``fmt``.
+
+    ``kind`` names the file in messages (``"run file"``).  Every failure is a
+    :class:`ResultFileError`.
+    """
+    path = Path(path)
+    try:
+        what = file_kind(path)
+    except FileNotFoundError:
+        raise ResultFileError(f"{kind} {path} does not exist") from None
+    except OSError as exc:
+        raise ResultFileError(f"cannot read {kind} {path}: {exc.strerror or exc}") from None
+    if what is not None:
+        raise ResultFileError(f"{kind} {path} is {what}, not a file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise ResultFileError(f"cannot read {kind} {path}: not an HDF5 file or damaged "
+                              f"({str(exc)[:80]})") from None
+    try:
+        check_format(f, fmt, str(path))
+    except BaseException:
+        f.close()
+        raise
+    return f
+
+
+_KINDS = {"str": "a string", "int": "an integer", "float": "a number", "ints": "integers",
+          "floats": "numbers"}
+
+
+def read_attr(f, name, kind, where="", default=None):
+    """Root (or group) attribute ``name`` of the expected ``kind``.
+
+    Parameters
+    ----------
+    kind : {"str", "int", "float", "ints", "floats"}
+        ``"ints"``/``"floats"``: a scalar or 1-D array, returned as a 1-D ndarray.
+    where : str
+        The file, for messages.
+    default
+        Returned when the attribute is missing (``None``: missing is an error).
+    """
+    if name not in f.attrs:
+        if default is not None:
+            return default
+        raise ResultFileError(f"{where or f.file.filename}: attribute {name!r} is missing")
+    value = f.attrs[name]
+    bad = ResultFileError(f"{where or f.file.filename}: attribute {name!r} must be "
+                          f"{_KINDS[kind]}, got {type(value).__name__}"
+                          f"{getattr(value, 'shape', '')}")
+    if kind == "str":
+        if isinstance(value, (bytes, str)):
+            return as_str(value)
+        raise bad
+    if kind in ("ints", "floats"):
+        arr = np.atleast_1d(np.asarray(value))
+        ok = arr.ndim == 1 and (arr.dtype.kind in "iu" if kind == "ints" else
+                                arr.dtype.kind in "iuf")
+        if not ok:
+            raise bad
+        return arr.astype(np.int64 if kind == "ints" else float)
+    arr = np.asarray(value)
+    if arr.ndim != 0 or arr.dtype.kind not in ("iu" if kind == "int" else "iuf"):
+        raise bad
+    return int(arr) if kind == "int" else float(arr)
+
+
+def read_array(f, name, dtype_kind="f", shape=None, where=""):
+    """Dataset ``name`` as an ndarray, checked against a dtype kind and a shape.
+
+    Parameters
+    ----------
+    dtype_kind : str
+        Allowed numpy dtype kinds (``"f"``, ``"iu"``, ``"fiu"``, ``"b"`` …); ``"S"`` for
+        strings (returned as an object array of ``str``).
+    shape : tuple, optional
+        Expected shape; ``None`` entries match any length.
+    """
+    where = where or f.file.filename
+    if name not in f:
+        raise ResultFileError(f"{where}: dataset {name!r} is missing")
+    ds = f[name]
+    if not isinstance(ds, h5py.Dataset):
+        raise ResultFileError(f"{where}: {name!r} must be a dataset, got a group")
+    strings = h5py.check_string_dtype(ds.dtype) is not None
+    if dtype_kind == "S":
+        if not strings:
+            raise ResultFileError(f"{where}: dataset {name!r} must hold strings, got "
+                                  f"{ds.dtype}")
+    elif strings or ds.dtype.kind not in dtype_kind:
+        raise ResultFileError(f"{where}: dataset {name!r} has the wrong type {ds.dtype}")
+    if shape is not None and (len(ds.shape) != len(shape) or any(
+            s is not None and s != d for s, d in zip(shape, ds.shape))):
+        want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+        raise ResultFileError(f"{where}: dataset {name!r} has shape {ds.shape}, expected "
+                              f"{want}")
+    try:
+        data = ds[()]
+    except OSError as exc:  # fletcher32 mismatch, truncated file, …
+        raise ResultFileError(f"{where}: dataset {name!r} cannot be read, the file is "
+                              f"damaged ({str(exc)[:80]})") from None
+    if dtype_kind == "S":
+        flat = np.asarray(data, dtype=object).ravel()
+        return np.array([as_str(x) for x in flat], dtype=object).reshape(np.shape(data))
+    return data
+
+
+def read_json_attr(f, name, where="", default=None):
+    """A JSON-text attribute, parsed; a non-JSON value is a ResultFileError naming it."""
+    if name not in f.attrs and default is not None:
+        return default
+    text = read_attr(f, name, "str", where)
+    try:
+        return json.loads(text)
+    except (ValueError, RecursionError):
+        raise ResultFileError(f"{where or f.file.filename}: attribute {name!r} is not valid "
+                              f"JSON") from None

@@ -1,0 +1,98 @@
+"""The equilibrium of a ring (spec §7): every vehicle at its own spacing at a common speed v*.
+
+Each HDV keeps its own equilibrium spacing at v*; the AVs keep a configured spacing (default
+the nominal HDV spacing s*).  With v* given, the ring length is the sum of the spacings; with
+the length given, v* solves ``Σ s_i(v*) = L`` (``brentq``; the spacings of OVM and IDM grow
+strictly with v*, so the root is unique when it exists).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ScenarioError
+
+__all__ = ["Equilibrium", "solve_equilibrium", "equilibrium_positions"]
+
+
+@dataclass(frozen=True, eq=False)
+class Equilibrium:
+    """The equilibrium the ring starts in.
+
+    Attributes
+    ----------
+    v_eq : float
+        Common speed v* [m/s].
+    s_eq : ndarray, shape (n,)
+        Equilibrium spacing per vehicle [m] (read-only).
+    length : float
+        Ring length L [m] (``s_eq.sum()`` when v* was given).
+    """
+
+    v_eq: float
+    s_eq: np.ndarray
+    length: float
+
+
+def _spacings(drivers, nominal, is_av, av_spacing, v):
+    s = np.asarray(drivers.equilibrium_spacing(v), dtype=float).copy()
+    s[is_av] = nominal.equilibrium_spacing(v) if av_spacing is None else av_spacing
+    return s
+
+
+def solve_equilibrium(drivers, nominal, is_av, av_spacing=None, v_eq=None, length=None,
+                      v_limit=np.inf, key="ring.length"):
+    """Equilibrium spacings and speed of a ring (see the module docstring).
+
+    Parameters
+    ----------
+    drivers : OVM or IDM
+        The drawn drivers (per-vehicle parameter arrays, shape (n,)).
+    nominal : OVM or IDM
+        The nominal driver (the AVs' default spacing).
+    is_av : ndarray of bool, shape (n,)
+    av_spacing : float, optional
+        AV equilibrium spacing [m]; None: the nominal s* at v*.
+    v_eq, length : float
+        Equilibrium speed [m/s] or ring length [m]; exactly one.
+    v_limit : float
+        Upper bound of v* besides the drivers' free speeds (the speed limit) [m/s].
+    key : str
+        Name of the length in error messages.
+
+    Returns
+    -------
+    Equilibrium
+        A length outside the reachable range is a :class:`ScenarioError` naming ``key``.
+    """
+    if length is None:
+        s = _spacings(drivers, nominal, is_av, av_spacing, v_eq)
+        s.setflags(write=False)
+        return Equilibrium(v_eq=float(v_eq), s_eq=s, length=float(s.sum()))
+    from scipy.optimize import brentq
+
+    free = np.atleast_1d(np.asarray(drivers.v_limit, dtype=float))
+    v_lim = min(free.min(), nominal.v_limit, v_limit)
+    # The reachable lengths are the open interval between the sums at the ends.
+    v_lo, v_hi = v_lim * 1e-12, v_lim * (1.0 - 1e-12)
+    total = lambda v: float(_spacings(drivers, nominal, is_av, av_spacing, v).sum())
+    lo, hi = total(v_lo), total(v_hi)
+    if not lo < length < hi:
+        raise ScenarioError(f"{key} = {length:.6g} m is impossible: the equilibrium spacings "
+                            f"of the {is_av.size} vehicles sum to between {lo:.6g} and "
+                            f"{hi:.6g} m for 0 < v* < {v_lim:.6g} m/s")
+    v = brentq(lambda x: total(x) - length, v_lo, v_hi, xtol=1e-13,
+               rtol=4 * np.finfo(float).eps)
+    s = _spacings(drivers, nominal, is_av, av_spacing, v)
+    s.setflags(write=False)
+    return Equilibrium(v_eq=float(v), s_eq=s, length=float(length))
+
+
+def equilibrium_positions(s_eq):
+    """Unwrapped positions of the equilibrium: ``p_1 = 0``, ``p_i = p_{i-1} - s_i`` [m]."""
+    p = np.empty(len(s_eq))
+    p[0] = 0.0
+    p[1:] = -np.cumsum(s_eq[1:])
+    return p

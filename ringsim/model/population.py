@@ -1,0 +1,63 @@
+"""Drawing the heterogeneous drivers of a ring (spec §7): one seeded stream per scenario.
+
+:func:`draw_population` draws every random quantity of the drivers from
+``numpy.random.default_rng(seed)`` in a fixed order: for each parameter of the HDV model in
+its field order (OVM: alpha, beta, v_max, s_st, s_go; IDM: a, b, v0, s0, T, delta) ``n`` values
+``nominal + U[-spread, +spread]``, one per vehicle id 1..n, then ``n`` actuator lags
+``tau + U[-tau_spread, +tau_spread]``.  Values are drawn for every vehicle whether it is an AV
+or not (and with zero spread), so a vehicle's draw depends neither on the formation nor on the
+other spreads; the AVs use their entries of the lag draw.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Population", "draw_population"]
+
+
+@dataclass(frozen=True, eq=False)
+class Population:
+    """Drawn per-vehicle quantities (read-only arrays).
+
+    Attributes
+    ----------
+    hdv : dict of str to ndarray, shape (n,)
+        HDV model parameters per vehicle id 1..n (units as in :mod:`ringsim.model.carfollow`).
+    tau : ndarray, shape (n,)
+        Actuator lag per vehicle [s] (only the AVs' entries are used).
+    seed : int
+        The seed they were drawn with.
+    """
+
+    hdv: dict
+    tau: np.ndarray
+    seed: int
+
+
+def draw_population(n, nominal, spread, tau, tau_spread, seed):
+    """Draw the HDV parameters and AV lags of ``n`` vehicles (see the module docstring).
+
+    Parameters
+    ----------
+    n : int
+        Number of vehicles.
+    nominal, spread : sequence of (str, float)
+        Nominal value and uniform half-width of every parameter, in the draw order.
+    tau, tau_spread : float
+        Nominal actuator lag and its half-width [s].
+    seed : int
+        Seed of :func:`numpy.random.default_rng`.
+
+    Returns
+    -------
+    Population
+    """
+    rng = np.random.default_rng(seed)
+    params = {k: p + rng.uniform(-h, h, n) for (k, p), (_, h) in zip(nominal, spread)}
+    lags = tau + rng.uniform(-tau_spread, tau_spread, n)
+    for arr in (*params.values(), lags):
+        arr.setflags(write=False)
+    return Population(hdv=params, tau=lags, seed=seed)

@@ -1,0 +1,500 @@
+"""Fixed-step integration loop of the nonlinear ring simulation (private).
+
+The entry point :func:`simulate_kernel` takes its inputs as named groups (the namedtuples
+below, built by keyword in :mod:`ringsim.sim.prepare`), so no argument can be swapped or
+shifted silently; the time loop is split into small ``@njit`` helpers in QuantEcon's style.
+The kernel validates nothing, draws no random numbers (noise arrives pre-drawn) and allocates
+nothing inside the loop; the caller reads the codes of :mod:`ringsim.sim.codes` back.  It runs
+unchanged under ``NUMBA_DISABLE_JIT=1`` (pure Python, bit-identical, slow), which is how the
+tests check the jitted code.
+
+The physics is spec section 7 (``model.md``); the LQ cost is spec section 8.
+
+Vehicle index ``i`` (id ``i + 1``) follows index ``i - 1``; index 0 follows ``n - 1``.
+Positions are unwrapped and decrease along the platoon: ``s_i = p[i-1] - p[i]`` and
+``s_0 = p[n-1] + L - p[0]``; ``sdot_i = v[i-1] - v[i]``.
+
+Per step ``k`` (state at ``t_k = k dt``): accelerations are computed from the state at ``t_k``
+(HDV car-following law clipped to [a_min, a_max]; AV actuator state clipped, its command
+coming from the state at step ``k - delay_steps``; plus the noise; then emergency braking; then
+the perturbation, which overrides every other rule), the state is logged when
+``k % log_every == 0``, the LQ cost is accumulated with the step-``k`` values, and the state is
+advanced to ``t_{k+1}``.  The new state is then checked for non-finite values and for
+collisions.  The state at ``t_{n_steps}`` is evaluated (accelerations, commands) and logged but
+not integrated, and it does not count towards the emergency-braking steps, events or cost.
+"""
+
+import math
+from collections import namedtuple
+
+import numba
+import numpy as np
+
+from .codes import (CONTROL_FEEDBACK, EVENT_COLLISION, EVENT_EMERGENCY_BRAKING, OUT_COST,
+                    OUT_EVENTS, OUT_MIN_SPACING, OUT_MIN_SPEED, OUT_STATUS, OUT_STEPS,
+                    OUT_STOP_STEP, OUT_STOP_VEHICLE, STATUS_COLLISION, STATUS_NONFINITE)
+
+__all__ = ["simulate_kernel", "State", "Vehicles", "Controller", "Limits", "Perturbations",
+           "Noise", "Integrator", "Weights", "Outputs"]
+
+#: Initial positions [m], speeds [m/s], acceleration states [m/s^2], (n,) float64, updated in
+#: place to the final state.  An AV's ``acceleration`` is its actuator state; an HDV's input is
+#: ignored and receives the applied acceleration of the last evaluated state.
+State = namedtuple("State", ["position", "velocity", "acceleration"])
+
+#: The ring and its vehicles.
+#: ``length`` L [m]; ``model`` HDV law (0 OVM, 1 IDM); ``hdv_par`` (n, 6) per-vehicle
+#: parameters (OVM: alpha, beta, v_max, s_st, s_go, -; IDM: a, b, v0, s0, T, delta; rows of
+#: controlled AVs ignored); ``role`` (n,) int8, 0 HDV / 1 AV (a human-driven AV has role 0 but
+#: is in ``av_index``); ``av_index`` (k,) int64, increasing; ``tau`` (k,) actuator lag per AV
+#: [s] (0: the applied acceleration is the command); ``s_eq`` (n,) equilibrium spacing [m];
+#: ``v_eq`` equilibrium speed [m/s].
+Vehicles = namedtuple("Vehicles", ["length", "model", "hdv_par", "role", "av_index", "tau",
+                                   "s_eq", "v_eq"])
+
+#: The AV controller.  ``kind`` 0: ``u = -K x(t - delay_steps dt)`` with ``K`` (k, 2n) for
+#: ``x = [s - s_eq, v - v_eq]`` (while ``k < delay_steps`` the delayed state is the state at
+#: step 0); ``kind`` 1: the local law ``u_j = c0 s~_i + c1 v~_i + c2 v~_(i-1)`` with
+#: ``acc_gain`` (k, 3), undelayed.
+Controller = namedtuple("Controller", ["kind", "K", "acc_gain", "delay_steps"])
+
+#: Saturations [m/s^2], [m/s] and the two switches of spec section 7.
+Limits = namedtuple("Limits", ["a_min", "a_max", "v_max", "emergency_braking",
+                               "saturate_commands"])
+
+#: Forced accelerations: vehicle index, step window ``start <= k < stop`` (int64 arrays) and
+#: the acceleration [m/s^2] (not clipped; of overlapping windows of a vehicle the later wins).
+Perturbations = namedtuple("Perturbations", ["vehicle", "start", "stop", "accel"])
+
+#: Acceleration noise: vehicle indices (m,) int64 and the pre-drawn, pre-scaled samples
+#: ``w`` (n_steps, m) [m/s^2] added to their accelerations at each integrated step.
+Noise = namedtuple("Noise", ["vehicle", "w"])
+
+#: ``dt`` [s]; ``n_steps`` to integrate; ``scheme`` 0 ballistic (exact lag, trapezoidal
+#: positions), 1 explicit Euler; ``log_every`` steps between logged states;
+#: ``stop_on_collision`` end the run at the first collision (else the collided vehicle is held
+#: at zero spacing behind its leader, at no more than its leader's speed).
+Integrator = namedtuple("Integrator", ["dt", "n_steps", "scheme", "log_every",
+                                       "stop_on_collision"])
+
+#: LQ-cost weights ``(γs, γv, γu)`` [1/(m^2 s)], [1/(m^2/s)], [s^3/m^2].
+Weights = namedtuple("Weights", ["gamma_s", "gamma_v", "gamma_u"])
+
+#: Preallocated outputs.  ``position, velocity, acceleration, spacing`` (n_log, n) and
+#: ``command`` (n_log, k): row ``r`` holds step ``r * log_every`` (applied accelerations,
+#: commands after saturation and before the lag); ``eb_steps`` (n,) int64 steps in emergency
+#: braking (a vehicle under a perturbation is not braking by the rule); ``events``
+#: (max_events, 3) int64 rows ``(step, vehicle, kind)`` in time order (kind 0: emergency
+#: braking onset; kind 1: collision onset, spacing <= 0 at ``step`` and > 0 at ``step - 1``);
+#: ``out`` (8,) float64, the scalars indexed by the ``OUT_*`` codes of ``codes.py`` (the cost is
+#: the left Riemann sum ``sum_k dt (γs|s~_k|^2 + γv|v~_k|^2 + γu|a_AV,k|^2)``, ``a_AV`` without
+#: the noise).  When a run stops after ``m`` steps, rows ``0 .. (m - 1) // log_every`` were
+#: written; the rest are untouched.  After a non-finite state the state arrays are garbage.
+Outputs = namedtuple("Outputs", ["position", "velocity", "acceleration", "spacing",
+                                 "command", "eb_steps", "events", "out"])
+
+# error_model="numpy": a division by zero (only from an invalid state) gives inf/nan for the
+# non-finite check.  No fastmath: the results must be bit-identical to the pure Python run.
+_JIT = numba.njit(cache=True, error_model="numpy")
+
+
+@_JIT
+def _clip(x, lo, hi):
+    # Written out rather than min/max so that NaN passes through unchanged (and is reported by
+    # the non-finite check) identically in numba and in pure Python.
+    if x < lo:
+        return lo
+    if x > hi:
+        return hi
+    return x
+
+
+@_JIT
+def _ovm(s, sdot, v, alpha, beta, half_vmax, s_st, s_go, w):
+    """OVM acceleration [m/s^2]; ``w = pi / (s_go - s_st)`` [1/m], ``half_vmax = v_max / 2``."""
+    if s <= s_st:
+        vopt = 0.0
+    elif s >= s_go:
+        vopt = 2.0 * half_vmax
+    else:
+        vopt = half_vmax * (1.0 - math.cos(w * (s - s_st)))
+    return alpha * (vopt - v) + beta * sdot
+
+
+@_JIT
+def _idm(s, sdot, v, a, v0, s0, t_head, delta, two_sqrt_ab):
+    """IDM acceleration [m/s^2]; ``two_sqrt_ab = 2 sqrt(a b)`` [m/s^2]."""
+    dyn = v * t_head - v * sdot / two_sqrt_ab
+    if dyn < 0.0:
+        dyn = 0.0
+    ratio = (s0 + dyn) / s
+    return a * (1.0 - (v / v0) ** delta - ratio * ratio)
+
+
+@_JIT
+def _law_constants(veh, c_w, c_b):
+    """Per-vehicle constants of the car-following laws, so the loop does no divisions."""
+    par = veh.hdv_par
+    for i in range(par.shape[0]):
+        if veh.model == 0:
+            c_w[i] = math.pi / (par[i, 4] - par[i, 3])
+            c_b[i] = 0.5 * par[i, 2]
+        else:
+            c_b[i] = 2.0 * math.sqrt(par[i, 0] * par[i, 1])
+
+
+@_JIT
+def _lag_factors(tau, dt, ballistic, lag):
+    """Actuator factor per AV: ``exp(-dt/τ)`` (ballistic, exact for a held command) or
+    ``dt/τ`` (explicit Euler); ``τ == 0`` is flagged by a negative factor."""
+    for j in range(tau.shape[0]):
+        if tau[j] <= 0.0:
+            lag[j] = -1.0
+        elif ballistic:
+            lag[j] = math.exp(-dt / tau[j])
+        else:
+            lag[j] = dt / tau[j]
+
+
+@_JIT
+def _spacings(p, L, s):
+    n = p.shape[0]
+    for i in range(n):
+        s[i] = p[i - 1] - p[i] if i > 0 else p[n - 1] + L - p[0]
+
+
+@_JIT
+def _error_state(s, v, veh, xrow):
+    """Write the error state at the current step into ``xrow``; ``(Σ s~², Σ v~²)``."""
+    n = s.shape[0]
+    sum_s2 = 0.0
+    sum_v2 = 0.0
+    for i in range(n):
+        es = s[i] - veh.s_eq[i]
+        ev = v[i] - veh.v_eq
+        xrow[i] = es
+        xrow[n + i] = ev
+        sum_s2 += es * es
+        sum_v2 += ev * ev
+    return sum_s2, sum_v2
+
+
+@_JIT
+def _feedback(xd, kt, kx, u):
+    """``u = -K x_d`` with ``K`` transposed (``kt``, (2n, k)): the products run over contiguous
+    rows with k independent accumulators, summing sequentially in the state index."""
+    k_av = u.shape[0]
+    for j in range(k_av):
+        kx[j] = 0.0
+    for c in range(xd.shape[0]):
+        xc = xd[c]
+        for j in range(k_av):
+            kx[j] += kt[c, j] * xc
+    for j in range(k_av):
+        u[j] = -kx[j]
+
+
+@_JIT
+def _local(x, ctrl, av_index, u):
+    """``u_j = c0 s~_i + c1 v~_i + c2 v~_(i-1)`` of the local (ACC) law, undelayed."""
+    n = x.shape[0] // 2
+    g = ctrl.acc_gain
+    for j in range(av_index.shape[0]):
+        i = av_index[j]
+        il = i - 1 if i > 0 else n - 1
+        u[j] = g[j, 0] * x[i] + g[j, 1] * x[n + i] + g[j, 2] * x[n + il]
+
+
+@_JIT
+def _set_forced(pert, k, forced, forced_val, on):
+    """Mark (``on``) or clear the perturbations active at step ``k``."""
+    for e in range(pert.vehicle.shape[0]):
+        if on:
+            if pert.start[e] <= k < pert.stop[e]:
+                forced[pert.vehicle[e]] = True
+                forced_val[pert.vehicle[e]] = pert.accel[e]
+        else:
+            forced[pert.vehicle[e]] = False
+
+
+@_JIT
+def _accelerations(k, integrate, s, v, a, u, veh, lim, c_w, c_b, slot, lag, forced,
+                   forced_val, noise_slot, noise_row, eb_prev, acc, own, out):
+    """Applied (``acc``) and noise-free (``own``) accelerations from the state at step ``k``;
+    updates the AV actuator states, the emergency-braking counts and events.  Returns the
+    number of events so far."""
+    n = s.shape[0]
+    abs_amin = abs(lim.a_min)
+    par = veh.hdv_par
+    n_events = int(out.out[OUT_EVENTS])
+    max_events = out.events.shape[0]
+    for i in range(n):
+        il = i - 1 if i > 0 else n - 1
+        si = s[i]
+        vi = v[i]
+        vl = v[il]
+        if veh.role[i] == 0:
+            if veh.model == 0:
+                f = _ovm(si, vl - vi, vi, par[i, 0], par[i, 1], c_b[i], par[i, 3], par[i, 4],
+                         c_w[i])
+            else:
+                f = _idm(si, vl - vi, vi, par[i, 0], par[i, 2], par[i, 3], par[i, 4],
+                         par[i, 5], c_b[i])
+            ai = _clip(f, lim.a_min, lim.a_max)
+        else:
+            j = slot[i]
+            if lag[j] < 0.0:
+                a[i] = u[j]
+            ai = _clip(a[i], lim.a_min, lim.a_max)
+        own_i = ai
+        if noise_slot[i] >= 0 and integrate:
+            ai += noise_row[noise_slot[i]]
+
+        # Overrides.  At the final (not integrated) state they show in the log only, so the
+        # returned actuator state is the integrated one.
+        braking = False
+        if forced[i]:
+            ai = forced_val[i]
+            own_i = ai
+            if veh.role[i] == 1 and integrate:
+                a[i] = ai
+        elif lim.emergency_braking and (vi * vi - vl * vl) / (2.0 * si) >= abs_amin:
+            braking = True
+            ai = lim.a_min
+            own_i = ai
+            if veh.role[i] == 1 and integrate:
+                a[i] = ai
+        if integrate:
+            if braking:
+                out.eb_steps[i] += 1
+                if not eb_prev[i]:
+                    if n_events < max_events:
+                        out.events[n_events, 0] = k
+                        out.events[n_events, 1] = i
+                        out.events[n_events, 2] = EVENT_EMERGENCY_BRAKING
+                    n_events += 1
+            eb_prev[i] = braking
+        acc[i] = ai
+        own[i] = own_i
+        if veh.role[i] == 0:
+            a[i] = ai
+    out.out[OUT_EVENTS] = n_events
+
+
+@_JIT
+def _log(row, p, v, acc, s, u, out):
+    for i in range(p.shape[0]):
+        out.position[row, i] = p[i]
+        out.velocity[row, i] = v[i]
+        out.acceleration[row, i] = acc[i]
+        out.spacing[row, i] = s[i]
+    for j in range(u.shape[0]):
+        out.command[row, j] = u[j]
+
+
+@_JIT
+def _step_cost(sum_s2, sum_v2, own, av_index, dt, w):
+    """LQ cost of one step with the step-k values (left Riemann sum, spec section 8)."""
+    sum_u2 = 0.0
+    for j in range(av_index.shape[0]):
+        aj = own[av_index[j]]
+        sum_u2 += aj * aj
+    return dt * (w.gamma_s * sum_s2 + w.gamma_v * sum_v2 + w.gamma_u * sum_u2)
+
+
+@_JIT
+def _advance(p, v, a, acc, u, av_index, lag, dt, v_max, ballistic):
+    """State at ``t_{k+1}``.  The speed clamp changes v only (the logged acceleration is the
+    one used); the ballistic position update uses the clamped speed."""
+    for i in range(p.shape[0]):
+        vi = v[i]
+        vn = _clip(vi + acc[i] * dt, 0.0, v_max)
+        if ballistic:
+            p[i] += (vi + vn) * 0.5 * dt
+        else:
+            p[i] += vi * dt
+        v[i] = vn
+    for j in range(av_index.shape[0]):
+        i = av_index[j]
+        f = lag[j]
+        if f < 0.0:
+            continue
+        if ballistic:
+            a[i] = u[j] + (a[i] - u[j]) * f
+        else:
+            a[i] = a[i] + f * (u[j] - a[i])
+
+
+@_JIT
+def _first_nonfinite(p, v, a):
+    """Index of the first vehicle with a non-finite state, or -1."""
+    for i in range(p.shape[0]):
+        if not (math.isfinite(p[i]) and math.isfinite(v[i]) and math.isfinite(a[i])):
+            return i
+    return -1
+
+
+@_JIT
+def _collisions(step, p, v, s, L, hold, out):
+    """Spacings of the new state (into ``s``), collision events, minima.  With ``hold`` a
+    vehicle at or past its leader is put at zero spacing, at most at its leader's speed.
+    Returns whether a collision began at ``step``."""
+    n = p.shape[0]
+    collided = False
+    n_events = int(out.out[OUT_EVENTS])
+    for i in range(n):
+        sn = p[i - 1] - p[i] if i > 0 else p[n - 1] + L - p[0]
+        if sn <= 0.0 and s[i] > 0.0:
+            if n_events < out.events.shape[0]:
+                out.events[n_events, 0] = step
+                out.events[n_events, 1] = i
+                out.events[n_events, 2] = EVENT_COLLISION
+            n_events += 1
+            if out.out[OUT_STATUS] == 0:
+                out.out[OUT_STATUS] = STATUS_COLLISION
+                out.out[OUT_STOP_STEP] = step
+                out.out[OUT_STOP_VEHICLE] = i
+            collided = True
+        if hold and sn < 0.0:
+            il = i - 1 if i > 0 else n - 1
+            p[i] = p[il] if i > 0 else p[n - 1] + L
+            if v[i] > v[il]:
+                v[i] = v[il]
+            sn = 0.0
+        s[i] = sn
+        if sn < out.out[OUT_MIN_SPACING]:
+            out.out[OUT_MIN_SPACING] = sn
+        if v[i] < out.out[OUT_MIN_SPEED]:
+            out.out[OUT_MIN_SPEED] = v[i]
+    out.out[OUT_EVENTS] = n_events
+    return collided
+
+
+@_JIT
+def simulate_kernel(state, veh, ctrl, lim, pert, noise, integ, weights, out):
+    """Integrate the nonlinear ring with a fixed step and log the trajectory.
+
+    Parameters
+    ----------
+    state : State
+    veh : Vehicles
+    ctrl : Controller
+    lim : Limits
+    pert : Perturbations
+    noise : Noise
+    integ : Integrator
+    weights : Weights
+    out : Outputs
+        See the namedtuples of this module for every field, its shape and units.
+    """
+    p, v, a = state.position, state.velocity, state.acceleration
+    n = p.shape[0]
+    k_av = veh.av_index.shape[0]
+    ballistic = integ.scheme == 0
+    dt = integ.dt
+    n_steps = integ.n_steps
+
+    # Work arrays (allocated once, before the loop).
+    s = np.empty(n)
+    acc = np.empty(n)
+    own = np.empty(n)
+    u = np.empty(k_av)
+    kx = np.empty(k_av)
+    eb_prev = np.zeros(n, dtype=np.bool_)
+    forced = np.zeros(n, dtype=np.bool_)
+    forced_val = np.zeros(n)
+    slot = np.full(n, -1, dtype=np.int64)
+    for j in range(k_av):
+        slot[veh.av_index[j]] = j
+    noise_slot = np.full(n, -1, dtype=np.int64)
+    for j in range(noise.vehicle.shape[0]):
+        noise_slot[noise.vehicle[j]] = j
+    c_w = np.zeros(n)
+    c_b = np.zeros(n)
+    _law_constants(veh, c_w, c_b)
+    lag = np.empty(k_av)
+    _lag_factors(veh.tau, dt, ballistic, lag)
+
+    # Ring buffer of error states; row (step % n_buf).  The local law needs only the current
+    # state.
+    feedback = ctrl.kind == CONTROL_FEEDBACK
+    delay = ctrl.delay_steps if feedback else 0
+    n_buf = delay + 1
+    xbuf = np.empty((n_buf, 2 * n))
+    if feedback:
+        kt = np.empty((2 * n, k_av))
+        for j in range(k_av):
+            for c in range(2 * n):
+                kt[c, j] = ctrl.K[j, c]
+    else:
+        kt = np.empty((0, k_av))
+    no_noise = np.zeros(max(noise.vehicle.shape[0], 1))
+
+    _spacings(p, veh.length, s)
+    o = out.out
+    o[OUT_COST] = 0.0
+    o[OUT_STATUS] = 0
+    o[OUT_STOP_STEP] = -1
+    o[OUT_STOP_VEHICLE] = -1
+    o[OUT_EVENTS] = 0
+    o[OUT_STEPS] = n_steps
+    o[OUT_MIN_SPACING] = s[0]
+    o[OUT_MIN_SPEED] = v[0]
+    for i in range(n):
+        if s[i] < o[OUT_MIN_SPACING]:
+            o[OUT_MIN_SPACING] = s[i]
+        if v[i] < o[OUT_MIN_SPEED]:
+            o[OUT_MIN_SPEED] = v[i]
+
+    cost = 0.0
+    log_row = 0
+    log_count = 0
+    for k in range(n_steps + 1):
+        integrate = k < n_steps
+        row = k % n_buf
+        sum_s2, sum_v2 = _error_state(s, v, veh, xbuf[row])
+        if feedback:
+            # Row of step k - delay; while k < delay that is step 0, whose row is not
+            # overwritten before step delay + 1.
+            kd = k - delay
+            if kd < 0:
+                kd = 0
+            _feedback(xbuf[kd % n_buf], kt, kx, u)
+        else:
+            _local(xbuf[row], ctrl, veh.av_index, u)
+        if lim.saturate_commands:
+            for j in range(k_av):
+                u[j] = _clip(u[j], lim.a_min, lim.a_max)
+
+        _set_forced(pert, k, forced, forced_val, True)
+        noise_row = noise.w[k] if integrate and noise.vehicle.shape[0] > 0 else no_noise
+        _accelerations(k, integrate, s, v, a, u, veh, lim, c_w, c_b, slot, lag, forced,
+                       forced_val, noise_slot, noise_row, eb_prev, acc, own, out)
+        _set_forced(pert, k, forced, forced_val, False)
+
+        # Logged after the acceleration rules, so the applied values are logged.
+        if log_count == 0:
+            _log(log_row, p, v, acc, s, u, out)
+            log_row += 1
+        log_count += 1
+        if log_count == integ.log_every:
+            log_count = 0
+
+        if not integrate:
+            break
+        cost += _step_cost(sum_s2, sum_v2, own, veh.av_index, dt, weights)
+        _advance(p, v, a, acc, u, veh.av_index, lag, dt, lim.v_max, ballistic)
+
+        # Checks on the new state (step k + 1); its spacings are reused by the next step.
+        bad = _first_nonfinite(p, v, a)
+        if bad >= 0:
+            o[OUT_STATUS] = STATUS_NONFINITE
+            o[OUT_STOP_STEP] = k + 1
+            o[OUT_STOP_VEHICLE] = bad
+            o[OUT_STEPS] = k + 1
+            break
+        collided = _collisions(k + 1, p, v, s, veh.length, not integ.stop_on_collision, out)
+        if collided and integ.stop_on_collision:
+            o[OUT_STEPS] = k + 1
+            break
+    o[OUT_COST] = cost

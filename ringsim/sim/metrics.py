@@ -1,0 +1,236 @@
+"""Metrics of a simulated run, computed from plain arrays (spec section 8).
+
+Everything here works on the logged arrays of a run (NumPy only, no numba):
+
+- :func:`speed_spread` -- the speed band statistic ``max_i |v_i(t) - mean_i v(t)|``;
+- :func:`settling_time` -- how long after the perturbation the ring stays out of its band;
+- :func:`lq_cost` -- the LQ cost recomputed from a log (an approximation; the kernel's value is
+  accumulated at every integration step and is the one reported);
+- :func:`summarise` -- the scalar summary of a kernel run.
+
+**Settled.**  The ring is *in its band* at a logged time when the speed spread is at most the
+band θ *and* the mean speed is within θ of the equilibrium speed v* (a ring that has slowed
+down or stopped is not settled, however small its spread).  The settling time is
+``t_last - t0``, ``t_last`` the last logged time ``>= t0`` at which the ring is out of its band;
+a ring out of its band at the last logged time has not settled (NaN).  Because it is read from
+the log, the settling time is a multiple of the log interval and is reported rounded to it.
+"""
+
+import numpy as np
+
+from .. import validate
+from ..errors import ParameterError, SimulationError
+from ..presets import SETTLING_BAND
+from .codes import (OUT_COST, OUT_MIN_SPACING, OUT_MIN_SPEED, OUT_SIZE, OUT_STATUS,
+                    OUT_STOP_STEP, OUT_STOP_VEHICLE, STATUS_COLLISION, STATUS_NONFINITE,
+                    STATUS_OK)
+
+__all__ = ["DEFAULT_BAND", "speed_spread", "settling_time", "lq_cost", "summarise",
+           "round_to_resolution"]
+
+#: Default speed band theta [m/s] of the settling time.
+DEFAULT_BAND = SETTLING_BAND
+
+
+def _time_axis(time, name="time"):
+    t = validate.real_array(name, time, ndim=1)
+    if t.size == 0:
+        raise ParameterError(f"{name} must not be empty")
+    if t.size > 1 and not np.all(np.diff(t) > 0):
+        raise ParameterError(f"{name} must be strictly increasing")
+    return t
+
+
+def speed_spread(velocity):
+    """Largest deviation from the mean speed at each time.
+
+    Parameters
+    ----------
+    velocity : array_like, (T, n)
+        Speeds [m/s] of the ``n`` vehicles at ``T`` times.
+
+    Returns
+    -------
+    ndarray, (T,)
+        ``max_i |v_i(t) - mean_i v(t)|`` [m/s]; NaN for rows that contain a NaN (e.g. the log
+        rows after a run stopped at a collision).
+    """
+    v = validate.real_array("velocity", velocity, ndim=2, finite=False)
+    if v.shape[1] == 0:
+        raise ParameterError("velocity must have at least one vehicle (column)")
+    with np.errstate(invalid="ignore"):
+        return np.abs(v - v.mean(axis=1, keepdims=True)).max(axis=1)
+
+
+def round_to_resolution(value, resolution):
+    """``value`` rounded to a multiple of ``resolution`` (NaN stays NaN).
+
+    ``14.800000000000004`` with a 0.1 s log interval is ``14.8``.
+    """
+    if not np.isfinite(value) or resolution <= 0:
+        return value
+    return float(round(round(value / resolution) * resolution, 12))
+
+
+def settling_time(time, velocity, t0, band=DEFAULT_BAND, v_eq=None):
+    """Settling time after a perturbation (spec section 8; see the module docstring).
+
+    Parameters
+    ----------
+    time : array_like, (T,)
+        Logged times [s], strictly increasing.
+    velocity : array_like, (T, n)
+        Logged speeds [m/s]; a row with NaN (the log after a run stopped early) counts as out
+        of the band.
+    t0 : float
+        Start of the first perturbation [s]; must not exceed ``time[-1]``.
+    band : float, optional
+        Speed band theta [m/s], > 0.
+    v_eq : float, optional
+        Equilibrium speed [m/s]; when given, the mean speed must also be within ``band`` of it.
+
+    Returns
+    -------
+    settling : float
+        Settling time [s], rounded to the log interval; 0.0 when the ring never leaves its band
+        from ``t0`` on; NaN when it is out of its band at the last logged sample.
+    settled : bool
+        False exactly when ``settling`` is NaN.
+
+    Raises
+    ------
+    ParameterError
+        Wrong shapes, non-finite or unordered ``time``, ``band <= 0``, ``t0`` after the log.
+    """
+    t = _time_axis(time)
+    v = validate.real_array("velocity", velocity, ndim=2, finite=False)
+    if v.shape[0] != t.size:
+        raise ParameterError(
+            f"velocity must have one row per time sample: shape {v.shape}, {t.size} times")
+    t0 = validate.number("t0", t0, "s")
+    band = validate.number("band", band, "m/s", "positive")
+    if t0 > t[-1]:
+        raise ParameterError(f"t0 = {t0:.6g} s is after the last logged time {t[-1]:.6g} s")
+
+    with np.errstate(invalid="ignore"):
+        inside = speed_spread(v) <= band
+        if v_eq is not None:
+            v_eq = validate.number("v_eq", v_eq, "m/s")
+            inside &= np.abs(v.mean(axis=1) - v_eq) <= band
+    outside = ~inside & (t >= t0)  # NaN rows count as outside the band
+    if not outside.any():
+        return 0.0, True
+    last = int(np.flatnonzero(outside)[-1])
+    if last == t.size - 1:
+        return float("nan"), False
+    resolution = float(t[1] - t[0]) if t.size > 1 else 0.0
+    return round_to_resolution(float(t[last] - t0), resolution), True
+
+
+def lq_cost(time, spacing_error, velocity_error, av_accel, gamma):
+    """LQ cost of a logged run, left Riemann sum over the log samples.
+
+    ``sum_r (t_{r+1} - t_r) (gamma_s |s~_r|^2 + gamma_v |v~_r|^2 + gamma_u |u_r|^2)`` over
+    ``r = 0 .. T-2``.  This is the kernel's per-step sum when the log has every step; with a
+    decimated log it is only an approximation of it (the kernel value is the one to report,
+    spec section 8).
+
+    Parameters
+    ----------
+    time : array_like, (T,)
+        Logged times [s], strictly increasing.
+    spacing_error, velocity_error : array_like, (T, n)
+        ``s - s_eq`` [m] and ``v - v_eq`` [m/s].
+    av_accel : array_like, (T, k)
+        Applied accelerations of the AVs [m/s^2] (``k`` may be 0).
+    gamma : sequence of 3 floats
+        Weights ``(gamma_s, gamma_v, gamma_u)``, each >= 0.
+
+    Returns
+    -------
+    float
+        The cost [dimensionless with the weights' units]. NaN if the log contains NaN.
+    """
+    t = _time_axis(time)
+    es = validate.real_array("spacing_error", spacing_error, ndim=2, finite=False)
+    ev = validate.real_array("velocity_error", velocity_error, ndim=2, finite=False)
+    ua = validate.real_array("av_accel", av_accel, ndim=2, finite=False)
+    for name, arr in (("spacing_error", es), ("velocity_error", ev), ("av_accel", ua)):
+        if arr.shape[0] != t.size:
+            raise ParameterError(f"{name} must have one row per time sample: shape "
+                                 f"{arr.shape}, {t.size} times")
+    if es.shape != ev.shape:
+        raise ParameterError(f"spacing_error {es.shape} and velocity_error {ev.shape} must "
+                             "have the same shape")
+    if isinstance(gamma, (str, bytes)) or not hasattr(gamma, "__len__") or len(gamma) != 3:
+        raise ParameterError(f"gamma must be three numbers, got {validate.short(gamma)}")
+    g = [validate.number(f"gamma[{j}]", x, sign="nonneg") for j, x in enumerate(gamma)]
+    per_sample = (g[0] * np.sum(es ** 2, axis=1) + g[1] * np.sum(ev ** 2, axis=1)
+                  + g[2] * np.sum(ua ** 2, axis=1))
+    return float(np.sum(np.diff(t) * per_sample[:-1]))
+
+
+def summarise(time, velocity, out, eb_steps, t0, band=DEFAULT_BAND, v_eq=None):
+    """Scalar summary of one kernel run.
+
+    Parameters
+    ----------
+    time : array_like, (T,)
+        Logged times [s].
+    velocity : array_like, (T, n)
+        Logged speeds [m/s]; rows after an early stop are NaN.
+    out : array_like, (8,)
+        The kernel's ``out`` vector (entries named in :mod:`ringsim.sim.codes`).
+    eb_steps : array_like, (n,)
+        The kernel's per-vehicle emergency-braking step counts.
+    t0 : float or None
+        Start of the first perturbation [s]; None (no perturbation) measures from ``time[0]``.
+    band : float, optional
+        Speed band [m/s] of the settling time.
+    v_eq : float, optional
+        Equilibrium speed [m/s] (the settled rule's mean-speed condition).
+
+    Returns
+    -------
+    dict
+        ``settling_time`` [s] (NaN if not settled), ``settled`` (bool), ``lq_cost``,
+        ``min_spacing`` [m], ``min_speed`` [m/s], ``final_mean_speed`` [m/s] (mean speed of
+        the last logged state), ``emergency_braking_steps`` (total over the vehicles, int),
+        ``collided`` (bool).
+
+    Raises
+    ------
+    SimulationError
+        The run ended on a non-finite state: there is nothing valid to summarise.
+    ParameterError
+        Malformed inputs.
+    """
+    o = validate.real_array("out", out, ndim=1, finite=False)
+    if o.size != OUT_SIZE:
+        raise ParameterError(f"out must have {OUT_SIZE} entries, got {o.size}")
+    status = int(o[OUT_STATUS])
+    if status == STATUS_NONFINITE:
+        raise SimulationError(f"non-finite state at step {int(o[OUT_STOP_STEP])}, vehicle id "
+                              f"{int(o[OUT_STOP_VEHICLE]) + 1}")
+    if status not in (STATUS_OK, STATUS_COLLISION):
+        raise ParameterError(f"out[{OUT_STATUS}] is not a kernel status: {o[OUT_STATUS]}")
+    eb = np.asarray(eb_steps)
+    if eb.ndim != 1:
+        raise ParameterError(f"eb_steps must be 1-dimensional, got shape {eb.shape}")
+    t = _time_axis(time)
+    v = np.asarray(velocity, dtype=float)
+    if t0 is None:
+        t0 = t[0]
+    settling, settled = settling_time(t, v, t0, band, v_eq)
+    finite_rows = np.flatnonzero(np.all(np.isfinite(v), axis=1))
+    final_mean = float(v[finite_rows[-1]].mean()) if finite_rows.size else float("nan")
+    return {
+        "settling_time": settling,
+        "settled": settled,
+        "lq_cost": float(o[OUT_COST]),
+        "min_spacing": float(o[OUT_MIN_SPACING]),
+        "min_speed": float(o[OUT_MIN_SPEED]),
+        "final_mean_speed": final_mean,
+        "emergency_braking_steps": int(eb.sum()),
+        "collided": status == STATUS_COLLISION,
+    }

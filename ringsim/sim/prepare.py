@@ -1,0 +1,150 @@
+"""From a scenario to the kernel's inputs: the named groups of :mod:`ringsim.sim._kernel`.
+
+:func:`prepare` validates the call, takes the drawn drivers and the equilibrium of the
+scenario (computed once per scenario, :class:`~ringsim.sim.scenario.Scenario`), the controller
+(:mod:`ringsim.sim.controller`), builds every group by keyword and preallocates the outputs.
+:func:`~ringsim.sim.simulation.simulate` is ``prepare`` + the kernel + the metrics; the
+benchmark feeds the same groups to its NumPy baseline.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..model.carfollow import hdv_model
+from ..model.equilibrium import equilibrium_positions
+from .codes import MODEL_CODES, OUT_SIZE, SCHEME_CODES
+from .controller import controller_inputs
+from .scenario import Scenario
+
+__all__ = ["prepare", "Prepared", "MAX_EVENTS"]
+
+MAX_EVENTS = 65536
+"""Event rows kept per run (the total count is reported even beyond this)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """The kernel inputs of one run and what :func:`simulate` needs to build its result.
+
+    Attributes
+    ----------
+    groups : dict of str to namedtuple
+        The kernel's arguments by name: ``state``, ``veh``, ``ctrl``, ``lim``, ``pert``,
+        ``noise``, ``integ``, ``weights``, ``out``.
+    scenario : Scenario
+    human : bool
+        Controller ``"human"``.
+    hdv_params : dict of str to ndarray, shape (n,)
+        Car-following parameters each vehicle drives with (NaN at controlled AVs).
+    tau : ndarray, shape (k,)
+        AV lags [s] (zeros for ``"human"``).
+    """
+
+    groups: dict
+    scenario: Scenario
+    human: bool
+    hdv_params: dict
+    tau: np.ndarray
+
+    def args(self):
+        """The groups in the kernel's argument order."""
+        g = self.groups
+        return (g["state"], g["veh"], g["ctrl"], g["lim"], g["pert"], g["noise"], g["integ"],
+                g["weights"], g["out"])
+
+    @property
+    def outputs(self):
+        return self.groups["out"]
+
+
+def _vehicles(scenario, human):
+    """``(Vehicles, hdv_params, tau)``: the vehicle group and what the run reports."""
+    from ._kernel import Vehicles
+
+    n, k, is_av = scenario.n, scenario.k, scenario.is_av
+    pop, eq = scenario.population, scenario.equilibrium
+    # AV rows of the kernel table hold the nominal driver: used by human-driven AVs, ignored
+    # (role 1) otherwise.
+    drive = {name: np.where(is_av, nominal, pop.hdv[name])
+             for name, nominal in scenario.hdv.params}
+    table = hdv_model(scenario.hdv.model, **drive).kernel_parameters(n)
+    params = drive if human else {name: np.where(is_av, np.nan, x) for name, x in drive.items()}
+    av_index = np.flatnonzero(is_av).astype(np.int64)
+    tau = np.zeros(k) if human else pop.tau[av_index].copy()
+    # Human-driven AVs stay in av_index with role 0 (HDV law, zero local gains, no lag), so the
+    # kernel still adds their accelerations to the u-term of the LQ cost.
+    role = (is_av & (not human)).astype(np.int8)
+    veh = Vehicles(length=float(eq.length), model=MODEL_CODES[scenario.hdv.model],
+                   hdv_par=table, role=role, av_index=av_index, tau=tau,
+                   s_eq=np.array(eq.s_eq, dtype=float), v_eq=float(eq.v_eq))
+    return veh, params, tau
+
+
+def _perturbations(scenario):
+    from ._kernel import Perturbations
+
+    windows = scenario.perturbation_steps()
+    return Perturbations(
+        vehicle=np.array([q.vehicle - 1 for q in scenario.perturbations], dtype=np.int64),
+        start=np.array([w[0] for w in windows], dtype=np.int64),
+        stop=np.array([w[1] for w in windows], dtype=np.int64),
+        accel=np.array([q.accel for q in scenario.perturbations], dtype=float))
+
+
+def _noise(scenario):
+    from ._kernel import Noise
+
+    return Noise(vehicle=np.zeros(0, dtype=np.int64), w=np.zeros((0, 0)))
+
+
+def prepare(scenario, gains=None):
+    """Kernel inputs of ``scenario`` (see the module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    gains : CooperativeDesign, Gains or ndarray (k, 2n), optional
+        Gain to use instead of designing (``"h2"``) or reading it (``"file"``).
+
+    Returns
+    -------
+    Prepared
+    """
+    from ._kernel import Controller, Integrator, Limits, Outputs, State, Weights
+
+    if not isinstance(scenario, Scenario):
+        raise ParameterError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    n, k, av, lim, it = scenario.n, scenario.k, scenario.av, scenario.limits, \
+        scenario.integrator
+    human = av.controller == "human"
+    eq = scenario.equilibrium
+    ci = controller_inputs(scenario, gains)
+    veh, params, tau = _vehicles(scenario, human)
+
+    n_log = it.n_log
+    out = Outputs(position=np.full((n_log, n), np.nan), velocity=np.full((n_log, n), np.nan),
+                  acceleration=np.full((n_log, n), np.nan), spacing=np.full((n_log, n), np.nan),
+                  command=np.full((n_log, k), np.nan), eb_steps=np.zeros(n, dtype=np.int64),
+                  events=np.zeros((MAX_EVENTS, 3), dtype=np.int64), out=np.zeros(OUT_SIZE))
+    gs, gv, gu = av.gamma
+    groups = {
+        "state": State(position=equilibrium_positions(eq.s_eq), velocity=np.full(n, eq.v_eq),
+                       acceleration=np.zeros(n)),
+        "veh": veh,
+        "ctrl": Controller(kind=ci.kind, K=ci.K, acc_gain=ci.acc_gain,
+                           delay_steps=scenario.delay_steps),
+        "lim": Limits(a_min=lim.a_min, a_max=lim.a_max, v_max=lim.v_max,
+                      emergency_braking=lim.emergency_braking,
+                      saturate_commands=lim.saturate_commands),
+        "pert": _perturbations(scenario),
+        "noise": _noise(scenario),
+        "integ": Integrator(dt=it.dt, n_steps=it.n_steps, scheme=SCHEME_CODES[it.scheme],
+                            log_every=it.log_every, stop_on_collision=it.stop_on_collision),
+        "weights": Weights(gamma_s=gs, gamma_v=gv, gamma_u=gu),
+        "out": out,
+    }
+    return Prepared(groups=groups, scenario=scenario, human=human, hdv_params=params, tau=tau)

@@ -1,0 +1,360 @@
+"""The run file: one simulated :class:`~ringsim.sim.simulation.Run` in HDF5 (``ringsim run -o``).
+
+Layout (every dataset has a ``units`` attribute; ``1`` = dimensionless or an id; every
+non-scalar dataset carries HDF5's fletcher32 checksum, so damage is detected on read)::
+
+    /                        root attributes
+      format = "ringsim-run", format_version = 2, software = "ringsim", software_version,
+      created (UTC ISO 8601), scenario (the full scenario as TOML text, see
+      ringsim.sim.scenariofile.scenario_to_toml), seed (of every random draw), n, avs (AV
+      ids), formation ("uniform" | "platoon" | "abnormal" | "none"), controller, status
+      ("ok" | "collided"), message, v_eq [m/s], length [m]
+    time          (time)            [s]      dimension scale: logged times
+    vehicle       (vehicle)         [1]      dimension scale: vehicle ids 1..n
+    av            (av)              [1]      dimension scale: AV ids (rows of K, columns of
+                                             command)
+    position      (time, vehicle)   [m]      unwrapped, decreasing along the ring
+    velocity      (time, vehicle)   [m/s]
+    acceleration  (time, vehicle)   [m/s^2]  applied acceleration
+    spacing       (time, vehicle)   [m]      gap to the leader (vehicle i follows i - 1)
+    command       (time, av)        [m/s^2]  AV command u (NaN for controller "human")
+    is_av         (vehicle)         [1]      int8, 1 for AVs
+    s_eq          (vehicle)         [m]      equilibrium spacing
+    hdv_<param>   (vehicle)         [model units]  drawn car-following parameter per vehicle
+                                             (hdv_alpha, hdv_beta, ...; NaN at controlled
+                                             AVs)
+    tau           (av)              [s]      actuator lag (NaN for controller "human")
+    emergency_braking_steps (vehicle) [1]    steps spent in emergency braking
+    state         (state)           [1]      dimension scale 1..2n (spacing errors of vehicles
+                                             1..n, then speed errors)   -- h2 / file only
+    K             (av, state)       [1/s^2 | 1/s]  gain of u = -K x(t - delay) -- h2 / file
+    acc_gain_spacing, acc_gain_speed, acc_gain_leader_speed (av)  [1/s^2], [1/s], [1/s]
+                                             ACC law coefficients           -- acc only
+    event         (event)           [1]      dimension scale 0..m-1
+    event_step    (event)           [1]      integration step of the event
+    event_time    (event)           [s]
+    event_vehicle (event)           [1]      vehicle id
+    event_kind    (event)           [1]      int8; flag_meanings "emergency_braking collision"
+    /metrics/                       scalar datasets: settling_time [s] (NaN: not settled),
+                                    settled [1], lq_cost [1], min_spacing [m], min_speed [m/s],
+                                    final_mean_speed [m/s], emergency_braking_steps [1],
+                                    collided [1], events [1], steps [1], settling_band [m/s],
+                                    settling_start [s]
+
+Rows of a run stopped by a collision are NaN after the stop.  ``xarray.open_dataset(path,
+engine="h5netcdf")`` gives the root datasets with ``time`` and ``vehicle`` coordinates.
+Files of format version 1 (ringsim 0.1) are read too (``final_mean_speed`` is NaN there).
+
+Reading checks the file against this layout — attribute types, dataset types and shapes
+(consistent with the stored scenario), event kinds — and names what is wrong in a
+:class:`~ringsim.errors.ResultFileError`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..config.toml import parse_toml
+from ..errors import ResultFileError, ScenarioError
+from ..io.hdf5 import (add_dataset, atomic_h5, open_checked, read_array, read_attr,
+                       write_root_attrs)
+from ..presets import HDV_UNITS
+from .codes import EVENT_KINDS
+from .scenariofile import scenario_from_dict, scenario_to_toml
+
+__all__ = ["write_run", "read_run", "run_metrics", "run_info", "FORMAT", "FORMAT_VERSION"]
+
+FORMAT = "ringsim-run"
+FORMAT_VERSION = 2
+
+_METRIC_UNITS = {"settling_time": "s", "settled": "1", "lq_cost": "1", "min_spacing": "m",
+                 "min_speed": "m/s", "final_mean_speed": "m/s", "emergency_braking_steps": "1",
+                 "collided": "1", "events": "1", "steps": "1"}
+_BOOL_METRICS = ("settled", "collided")
+_INT_METRICS = ("emergency_braking_steps", "events", "steps")
+_NEW_IN_2 = ("final_mean_speed",)
+_ACC_TERMS = (("acc_gain_spacing", "1/s^2"), ("acc_gain_speed", "1/s"),
+              ("acc_gain_leader_speed", "1/s"))
+_TRAJECTORIES = (("position", "m", "unwrapped position, decreasing along the ring"),
+                 ("velocity", "m/s", "speed"),
+                 ("acceleration", "m/s^2", "applied acceleration"),
+                 ("spacing", "m", "spacing to the leader"))
+
+
+def _formation_kind(n, avs):
+    from ..model.formation import classify
+
+    return classify(n, avs) if avs else "none"
+
+
+def write_run(path, run, force=False):
+    """Write ``run`` to ``path`` (HDF5, atomic: a failed write leaves no file).
+
+    Parameters
+    ----------
+    path : str or Path
+    run : Run
+    force : bool
+        Overwrite an existing file; otherwise it is a :class:`ResultFileError`.
+    """
+    from .simulation import Run
+
+    if not isinstance(run, Run):
+        raise ResultFileError(f"write_run needs a Run (from ringsim.simulate), got "
+                              f"{type(run).__name__}")
+    if not isinstance(path, (str, Path)):
+        raise ResultFileError(f"the path of a run file must be a string or Path, got "
+                              f"{type(path).__name__}")
+    s, eq = run.scenario, run.equilibrium
+    avs = np.asarray(run.avs, dtype=np.int64)
+    with atomic_h5(path, force=force) as f:
+        write_root_attrs(f, FORMAT, FORMAT_VERSION, scenario=scenario_to_toml(s),
+                         seed=run.seeds["hdv"], n=run.n, avs=avs,
+                         formation=_formation_kind(run.n, run.avs),
+                         controller=s.av.controller, status=run.status, message=run.message,
+                         v_eq=eq.v_eq, length=eq.length)
+        add_dataset(f, "time", run.time, "s", description="logged time")
+        add_dataset(f, "vehicle", run.vehicle.astype(np.int64), "1", description="vehicle id")
+        add_dataset(f, "av", avs, "1", description="AV id")
+        for name in ("time", "vehicle", "av"):
+            f[name].make_scale(name)
+        for name, units, text in _TRAJECTORIES:
+            add_dataset(f, name, getattr(run, name), units, dims=("time", "vehicle"),
+                        description=text)
+        add_dataset(f, "command", run.command, "m/s^2", dims=("time", "av"),
+                    description="AV command u (after saturation, before the actuator lag)")
+        add_dataset(f, "is_av", run.is_av.astype(np.int8), "1", dims=("vehicle",),
+                    description="1 for AVs, 0 for HDVs")
+        add_dataset(f, "s_eq", eq.s_eq, "m", dims=("vehicle",),
+                    description="equilibrium spacing")
+        for name, values in run.hdv_params.items():
+            add_dataset(f, f"hdv_{name}", values, HDV_UNITS[name], dims=("vehicle",),
+                        description=f"car-following parameter {name} ({s.hdv.model})")
+        add_dataset(f, "tau", run.tau, "s", dims=("av",), description="actuator lag")
+        add_dataset(f, "emergency_braking_steps", run.emergency_braking_steps, "1",
+                    dims=("vehicle",), description="integration steps in emergency braking")
+        if run.K is not None:
+            add_dataset(f, "state", np.arange(1, 2 * run.n + 1, dtype=np.int64), "1",
+                        description="state index: 1..n spacing errors, n+1..2n speed errors")
+            f["state"].make_scale("state")
+            add_dataset(f, "K", run.K, "1/s^2 (spacing columns), 1/s (speed columns)",
+                        dims=("av", "state"), description="gain of u = -K x(t - delay)")
+        if run.acc_gain is not None:
+            for j, (name, units) in enumerate(_ACC_TERMS):
+                add_dataset(f, name, run.acc_gain[:, j], units, dims=("av",),
+                            description="ACC law u = c_s s~_i + c_v v~_i + c_l v~_(i-1)")
+        ev = run.events
+        add_dataset(f, "event", np.arange(len(ev), dtype=np.int64), "1",
+                    description="event number")
+        f["event"].make_scale("event")
+        add_dataset(f, "event_step", np.array([e.step for e in ev], dtype=np.int64), "1",
+                    dims=("event",), description="integration step")
+        add_dataset(f, "event_time", np.array([e.time for e in ev], dtype=float), "s",
+                    dims=("event",))
+        add_dataset(f, "event_vehicle", np.array([e.vehicle for e in ev], dtype=np.int64),
+                    "1", dims=("event",), description="vehicle id")
+        kind = add_dataset(f, "event_kind", np.array([EVENT_KINDS.index(e.kind) for e in ev],
+                                                     dtype=np.int8), "1", dims=("event",))
+        kind.attrs["flag_values"] = np.arange(len(EVENT_KINDS), dtype=np.int8)
+        kind.attrs["flag_meanings"] = " ".join(EVENT_KINDS)
+        g = f.create_group("metrics")
+        for name, units in _METRIC_UNITS.items():
+            value = run.metrics[name]
+            value = np.int8(value) if name in _BOOL_METRICS else value
+            add_dataset(g, name, value, units)
+        add_dataset(g, "settling_band", s.metrics.settling_band, "m/s")
+        add_dataset(g, "settling_start", s.settling_start, "s")
+
+
+def _open(path):
+    return open_checked(path, FORMAT, "run file")
+
+
+def _version(f, where):
+    version = read_attr(f, "format_version", "int", where)
+    if not 1 <= version <= FORMAT_VERSION:
+        raise ResultFileError(f"{where}: format_version {version} is not one this ringsim "
+                              f"reads (1..{FORMAT_VERSION}); upgrade ringsim")
+    return version
+
+
+def _scenario(f, where):
+    text = read_attr(f, "scenario", "str", where)
+    try:
+        return scenario_from_dict(parse_toml(text, "the stored scenario", ResultFileError))
+    except ScenarioError as exc:
+        raise ResultFileError(f"{where}: the stored scenario is invalid: {exc}") from None
+
+
+def _scalar(group, name, where):
+    if name not in group:
+        raise ResultFileError(f"{where}: dataset 'metrics/{name}' is missing")
+    ds = group[name]
+    if not hasattr(ds, "shape") or ds.shape != () or ds.dtype.kind not in "fiub":
+        raise ResultFileError(f"{where}: dataset 'metrics/{name}' must be a number")
+    return ds[()]
+
+
+def _metrics(f, where, version):
+    if "metrics" not in f:
+        raise ResultFileError(f"{where}: group 'metrics' is missing")
+    group, out = f["metrics"], {}
+    for name in _METRIC_UNITS:
+        if version < 2 and name in _NEW_IN_2:
+            out[name] = float("nan")
+            continue
+        value = _scalar(group, name, where)
+        if name in _BOOL_METRICS:
+            out[name] = bool(value)
+        elif name in _INT_METRICS:
+            if np.asarray(value).dtype.kind not in "iu":
+                raise ResultFileError(f"{where}: dataset 'metrics/{name}' must be an integer")
+            out[name] = int(value)
+        else:
+            out[name] = float(value)
+    return out
+
+
+def _check_consistent(f, scenario, where):
+    """The data must be of the stored scenario: n vehicles, its AVs."""
+    n = read_attr(f, "n", "int", where)
+    if n != scenario.n:
+        raise ResultFileError(f"{where}: attribute 'n' = {n} disagrees with the stored "
+                              f"scenario (ring.vehicles = {scenario.n})")
+    avs = tuple(int(i) for i in read_attr(f, "avs", "ints", where))
+    if avs != tuple(scenario.avs):
+        raise ResultFileError(f"{where}: attribute 'avs' = {list(avs)} disagrees with the "
+                              f"stored scenario ({list(scenario.avs)})")
+    return n, len(avs)
+
+
+def read_run(path):
+    """Read a run file written by :func:`write_run`, checked against the layout.
+
+    Returns
+    -------
+    Run
+        The same fields as the simulated run (the scenario is rebuilt from the stored TOML).
+
+    Raises
+    ------
+    ResultFileError
+        Not a run file, or a dataset or attribute that does not fit the layout (named).
+    """
+    from ..model.equilibrium import Equilibrium
+    from .simulation import RUN_STATUSES, Event, Run
+
+    where = f"run file {path}"
+    with _open(path) as f:
+        version = _version(f, where)
+        scenario = _scenario(f, where)
+        n, k = _check_consistent(f, scenario, where)
+        time = read_array(f, "time", "f", (None,), where)
+        T = time.size
+        traj = {name: read_array(f, name, "f", (T, n), where) for name, _, _ in _TRAJECTORIES}
+        command = read_array(f, "command", "f", (T, k), where)
+        is_av = read_array(f, "is_av", "iub", (n,), where).astype(bool)
+        s_eq = read_array(f, "s_eq", "f", (n,), where)
+        params = {name: read_array(f, f"hdv_{name}", "f", (n,), where)
+                  for name, _ in scenario.hdv.params}
+        tau = read_array(f, "tau", "f", (k,), where)
+        K = read_array(f, "K", "f", (k, 2 * n), where) if "K" in f else None
+        acc = (np.stack([read_array(f, name, "f", (k,), where) for name, _ in _ACC_TERMS],
+                        axis=1) if _ACC_TERMS[0][0] in f else None)
+        eb = read_array(f, "emergency_braking_steps", "iu", (n,), where)
+        steps = read_array(f, "event_step", "iu", (None,), where)
+        m = steps.size
+        etime = read_array(f, "event_time", "f", (m,), where)
+        evehicle = read_array(f, "event_vehicle", "iu", (m,), where)
+        ekind = read_array(f, "event_kind", "iu", (m,), where)
+        if m and (ekind.min() < 0 or ekind.max() >= len(EVENT_KINDS)):
+            raise ResultFileError(f"{where}: dataset 'event_kind' holds codes outside "
+                                  f"0..{len(EVENT_KINDS) - 1}")
+        if m and (evehicle.min() < 1 or evehicle.max() > n):
+            raise ResultFileError(f"{where}: dataset 'event_vehicle' holds ids outside 1..{n}")
+        metrics = _metrics(f, where, version)
+        v_eq = read_attr(f, "v_eq", "float", where)
+        length = read_attr(f, "length", "float", where)
+        seed = read_attr(f, "seed", "int", where)
+        status = read_attr(f, "status", "str", where, default="collided"
+                           if metrics["collided"] else "ok")
+        if status not in RUN_STATUSES:
+            raise ResultFileError(f"{where}: attribute 'status' is {status[:20]!r}, not one of "
+                                  f"{', '.join(RUN_STATUSES)}")
+        message = read_attr(f, "message", "str", where, default=" ")
+    if not np.array_equal(is_av, scenario.is_av):
+        raise ResultFileError(f"{where}: dataset 'is_av' disagrees with the stored scenario")
+    events = tuple(Event(step=int(s), time=float(t), vehicle=int(i), kind=EVENT_KINDS[int(c)])
+                   for s, t, i, c in zip(steps, etime, evehicle, ekind))
+    return Run(scenario=scenario, time=time, command=command, is_av=is_av, hdv_params=params,
+               tau=tau, K=K, acc_gain=acc,
+               equilibrium=Equilibrium(v_eq=v_eq, s_eq=s_eq, length=length), events=events,
+               emergency_braking_steps=eb, metrics=metrics, seeds={"hdv": seed},
+               status=status, message=message.strip(), **traj)
+
+
+def run_metrics(path, band=None):
+    """Metrics of a run file, the settling time recomputed with another speed band.
+
+    Parameters
+    ----------
+    path : str or Path
+    band : float, optional
+        Speed band θ [m/s]; default the scenario's ``metrics.settling_band``.
+
+    Returns
+    -------
+    dict
+        The stored metrics with ``settling_time`` [s], ``settled`` and ``settling_band``
+        [m/s] for ``band``.
+    """
+    from .metrics import settling_time
+
+    where = f"run file {path}"
+    with _open(path) as f:
+        metrics = _metrics(f, where, _version(f, where))
+        stored_band = float(_scalar(f["metrics"], "settling_band", where))
+        t0 = float(_scalar(f["metrics"], "settling_start", where))
+        time = read_array(f, "time", "f", (None,), where)
+        velocity = read_array(f, "velocity", "f", (time.size, None), where)
+        v_eq = read_attr(f, "v_eq", "float", where)
+    band = stored_band if band is None else band
+    metrics["settling_time"], metrics["settled"] = settling_time(time, velocity, t0, band, v_eq)
+    metrics["settling_band"] = float(band)
+    return metrics
+
+
+def run_info(path):
+    """Summary of a run file without reading the trajectories.
+
+    Returns
+    -------
+    dict
+        ``attrs`` (root attributes, the scenario TOML excluded), ``scenario`` (Scenario),
+        ``metrics`` (stored), ``sizes`` (length of each dimension) and ``file_size`` [bytes].
+    """
+    where = f"run file {path}"
+    with _open(path) as f:
+        version = _version(f, where)
+        scenario = _scenario(f, where)
+        n, k = _check_consistent(f, scenario, where)
+        T = read_array(f, "time", "f", (None,), where).size
+        for name, _, _ in _TRAJECTORIES:  # shapes only: the data is not read
+            ds = f.get(name)
+            if ds is None or getattr(ds, "shape", None) != (T, n):
+                raise ResultFileError(f"{where}: dataset {name!r} is missing or not of shape "
+                                      f"({T}, {n}) (the stored scenario has {n} vehicles)")
+        attrs = {}
+        for key in ("format_version", "software_version", "created", "v_eq", "length", "seed",
+                    "formation", "controller", "status"):
+            if key in f.attrs:
+                kind = {"format_version": "int", "seed": "int", "v_eq": "float",
+                        "length": "float"}.get(key, "str")
+                attrs[key] = read_attr(f, key, kind, where)
+        sizes = {name: int(f[name].shape[0]) for name in ("time", "vehicle", "av", "event",
+                                                          "state")
+                 if name in f and len(getattr(f[name], "shape", ())) == 1}
+        return {"attrs": attrs, "scenario": scenario, "metrics": _metrics(f, where, version),
+                "sizes": sizes, "file_size": Path(path).stat().st_size}

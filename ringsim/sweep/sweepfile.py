@@ -1,0 +1,350 @@
+"""The sweep file: the results of a sweep in HDF5 (``ringsim sweep -o sweep.h5``).
+
+Read it with ``ringsim.sweep_table("sweep.h5")`` (a :class:`pandas.DataFrame`, one
+row per run) or :func:`read_sweep`; ``xarray.open_dataset("sweep.h5", engine="h5netcdf")``
+gives the same table as a Dataset over the ``run`` dimension.
+
+Layout (every dataset has a ``units`` attribute; ``1`` = dimensionless, an id or a label)::
+
+    /                          root attributes
+      format = "ringsim-sweep", format_version = 2, software = "ringsim", software_version,
+      created (UTC ISO 8601), description, sweep (the sweep file's TOML text), sweep_hash
+      (SHA-256 of the definition, see ringsim.sweep.definition), base_scenario (the resolved base
+      scenario as TOML), axes (JSON array of the axis keys, in order), n_runs, executor,
+      summary (JSON: per-formation statistics and wins, see ringsim.sweep.summary)
+    run            (run)  [1]     dimension scale: expansion index 0..N-1 (rows in this order)
+    run_id         (run)  [1]     string: stable id of the point
+    <axis key>     (run)  [unit of the key]  the swept value, one dataset per axis, named
+                                  as the axis ("perturbation.1.vehicle", "formation"); a named
+                                  axis holds the variant name; arrays and tables as JSON text
+                                  (attribute encoding = "json")
+    avs            (run)  [1]     string: AV ids of the run, "3,8,13"
+    formation_kind (run)  [1]     string: uniform | platoon | abnormal | none (spec §6)
+    status         (run)  [1]     string: ok | collided | failed
+    error          (run)  [1]     string: the error of a failed run ("" otherwise)
+    settling_time  (run)  [s]     NaN: not settled (or failed)
+    settled, collided (run) [1]   int8 0/1
+    lq_cost        (run)  [1]     LQ cost of spec §8 (NaN: failed)
+    min_spacing    (run)  [m]
+    min_speed      (run)  [m/s]
+    final_mean_speed (run) [m/s]  mean speed of the last logged state
+    emergency_braking_steps, events, steps (run) [1]   int64, -1 for a failed run
+    timing/run, timing/sim_time (run) [s]   time spent in simulate() by the worker (differs
+                                  between executions, so it is kept out of the table)
+    runs/<run_id>/             only with --save-trajectories: time (time) [s] and vehicle
+                                  (vehicle) [1] dimension scales, position (time, vehicle)
+                                  [m], velocity (time, vehicle) [m/s]; attributes index, point
+
+The file appears (atomic rename) only when every run is finished; while a sweep runs, its
+results live in the work directory ``<sweep.h5>.work/`` (:mod:`ringsim.sweep.journal`).
+Every non-scalar dataset carries the fletcher32 checksum; reading checks the layout and names
+a damaged or foreign dataset or attribute in a :class:`~ringsim.errors.ResultFileError`.
+Files of format version 1 are read too (``final_mean_speed`` is NaN there).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..errors import ResultFileError
+from ..io.hdf5 import (add_dataset, as_str, atomic_h5, open_checked, read_array, read_attr,
+                       read_json_attr, write_root_attrs)
+from ..presets import HDV_UNITS
+from ..sim.scenario import SECTION_CLASSES
+from ..sim.scenariofile import scenario_to_toml
+from .axes import canonical_json
+from .records import METRICS, TEXT_FIELDS
+
+__all__ = ["write_sweep", "read_sweep", "sweep_table", "read_trajectory", "SweepData", "FORMAT",
+           "FORMAT_VERSION", "key_units"]
+
+FORMAT = "ringsim-sweep"
+FORMAT_VERSION = 2
+STATUSES = ("ok", "collided", "failed")
+_NEW_IN_2 = ("final_mean_speed",)
+
+
+def key_units(key):
+    """Units of a dotted scenario key (``"av.delay"`` → ``"s"``); ``"1"`` if unitless."""
+    parts = key.split(".")
+    if parts[0] == "hdv" and len(parts) >= 2:
+        return HDV_UNITS.get(parts[-1], "1")
+    if parts[0] == "perturbation" and len(parts) == 3:
+        name = parts[2]
+    elif len(parts) == 2:
+        name = parts[1]
+    else:
+        return "1"
+    cls = SECTION_CLASSES.get(parts[0])
+    for f in fields(cls) if cls is not None else ():
+        if f.name == name:
+            return f.metadata.get("unit", "1") if f.metadata else "1"
+    return "1"
+
+
+def _column(values):
+    """``(array, encoding)`` of one swept column: int64, float64, int8 (booleans) or text."""
+    if all(isinstance(v, bool) for v in values):
+        return np.array(values, dtype=np.int8), None
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return np.array(values, dtype=np.int64), None
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return np.array(values, dtype=float), None
+    if all(isinstance(v, str) for v in values):
+        return np.array(values, dtype=object), None
+    return np.array([canonical_json(v) for v in values], dtype=object), "json"
+
+
+def _strings(group, name, values, description, dims=("run",)):
+    return add_dataset(group, name, np.array(values, dtype=object), "1", dims=dims,
+                       description=description, dtype=h5py.string_dtype())
+
+
+def write_sweep(path, sweep, records, trajectory=None, summary=None, executor="",
+                force=False):
+    """Write the results of a finished sweep (atomic: the file appears only when complete).
+
+    Parameters
+    ----------
+    path : str or Path
+    sweep : Sweep
+    records : sequence of dict
+        One per point, by index: ``index``, ``run_id``, ``status``, ``error``, ``sim_time``
+        [s] and every metric of :data:`METRICS`.
+    trajectory : callable, optional
+        ``trajectory(run_id)`` → dict with ``time`` (T,), ``position`` and ``velocity``
+        (T, n), or None; written under ``runs/<run_id>/``.
+    summary : dict, optional
+        Stored as JSON in the ``summary`` attribute.
+    executor : str
+        Description of where the runs executed.
+    force : bool
+        Overwrite an existing file.
+    """
+    n = sweep.size
+    if len(records) != n or any(r["index"] != i or r["run_id"] != sweep.run_id_of(i)
+                                for i, r in enumerate(records)):
+        raise ResultFileError("the records do not match the points of the sweep (one per "
+                              "point, by index)")
+    with atomic_h5(path, force=force) as f:
+        write_root_attrs(f, FORMAT, FORMAT_VERSION, description=sweep.description,
+                         sweep=sweep.text, sweep_hash=sweep.hash,
+                         base_scenario=scenario_to_toml(sweep.base),
+                         axes=json.dumps(list(sweep.axis_keys)), n_runs=n,
+                         executor=executor, summary=json.dumps(summary or {},
+                                                              allow_nan=False))
+        add_dataset(f, "run", np.arange(n, dtype=np.int64), "1",
+                    description="expansion index of the point")
+        f["run"].make_scale("run")
+        _strings(f, "run_id", [r["run_id"] for r in records], "stable id of the point")
+        coords = [sweep.coords(i) for i in range(n)]
+        for j, axis in enumerate(sweep.axes):
+            data, encoding = _column([c[j][1] for c in coords])
+            units = "1" if axis.named else key_units(axis.key)
+            text = (f"variant of the named axis {axis.key}" if axis.named
+                    else f"swept scenario key {axis.key}")
+            kw = {"dtype": h5py.string_dtype()} if data.dtype == object else {}
+            ds = add_dataset(f, axis.key, data, units, dims=("run",), description=text, **kw)
+            if encoding:
+                ds.attrs["encoding"] = encoding
+        for name, text in TEXT_FIELDS:
+            _strings(f, name, [r.get(name) or "" for r in records], text)
+        for name, units, kind, text in METRICS:
+            dtype = {"float": float, "bool": np.int8, "int": np.int64}[kind]
+            add_dataset(f, name, np.array([r[name] for r in records], dtype=dtype), units,
+                        dims=("run",), description=text)
+        g = f.create_group("timing")
+        add_dataset(g, "run", np.arange(n, dtype=np.int64), "1",
+                    description="expansion index of the point")
+        g["run"].make_scale("run")
+        add_dataset(g, "sim_time", np.array([r.get("sim_time", math.nan) for r in records],
+                                            dtype=float), "s", dims=("run",),
+                    description="time spent in simulate() by the worker")
+        if trajectory is not None:
+            runs = f.create_group("runs")
+            for i in range(n):
+                traj = trajectory(records[i]["run_id"])
+                if traj is not None:
+                    _write_trajectory(runs.create_group(records[i]["run_id"]),
+                                      sweep.point(i), traj)
+
+
+def _write_trajectory(g, point, traj):
+    g.attrs["index"] = point.index
+    g.attrs["point"] = point.label
+    add_dataset(g, "time", np.asarray(traj["time"], dtype=float), "s",
+                description="logged time")
+    n = np.asarray(traj["velocity"]).shape[1]
+    add_dataset(g, "vehicle", np.arange(1, n + 1, dtype=np.int64), "1",
+                description="vehicle id")
+    g["time"].make_scale("time")
+    g["vehicle"].make_scale("vehicle")
+    add_dataset(g, "position", np.asarray(traj["position"], dtype=float), "m",
+                dims=("time", "vehicle"), description="unwrapped position")
+    add_dataset(g, "velocity", np.asarray(traj["velocity"], dtype=float), "m/s",
+                dims=("time", "vehicle"), description="speed")
+
+
+# -- reading ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class SweepData:
+    """Contents of a sweep file (trajectories are read on demand: :meth:`trajectory`).
+
+    Attributes
+    ----------
+    path : Path
+    attrs : dict
+        Root attributes (``sweep``, ``base_scenario`` and ``summary`` moved to their own
+        fields).
+    axes : tuple of str
+        Axis keys in order.
+    columns : dict of str to ndarray, shape (N,)
+        Every column of the table in file order (strings as ``str`` objects).
+    units : dict of str to str
+    sim_time : ndarray, shape (N,)
+        Time in simulate() per run [s].
+    summary : dict
+    sweep_text, base_scenario : str
+        The sweep file text and the resolved base scenario (TOML).
+    trajectories : tuple of str
+        Run ids with stored trajectories.
+    """
+
+    path: Path
+    attrs: dict
+    axes: tuple
+    columns: dict
+    units: dict
+    sim_time: np.ndarray
+    summary: dict
+    sweep_text: str
+    base_scenario: str
+    trajectories: tuple
+
+    @property
+    def n_runs(self):
+        """Number of runs."""
+        return len(self.columns["run"])
+
+    def trajectory(self, run_id):
+        """``{"time", "vehicle", "position", "velocity"}`` arrays of one run."""
+        return read_trajectory(self.path, run_id)
+
+
+def _open(path):
+    path = Path(path)
+    if not path.is_file():
+        work = Path(str(path) + ".work")
+        if work.is_dir():
+            raise ResultFileError(f"sweep {path} is not finished (its runs so far are in "
+                                  f"{work}/); continue it with ringsim sweep --resume")
+    return open_checked(path, FORMAT, "sweep file")
+
+
+_KIND = {"float": "fiu", "bool": "iub", "int": "iu"}
+
+
+def read_sweep(path):
+    """Read a sweep file written by :func:`write_sweep`, checked against the layout.
+
+    Returns
+    -------
+    SweepData
+
+    Raises
+    ------
+    ResultFileError
+        Not a sweep file, or an attribute or dataset that does not fit the layout (named).
+    """
+    where = f"sweep file {path}"
+    with _open(path) as f:
+        version = read_attr(f, "format_version", "int", where)
+        if not 1 <= version <= FORMAT_VERSION:
+            raise ResultFileError(f"{where}: format_version {version} is not one this "
+                                  f"ringsim reads (1..{FORMAT_VERSION}); upgrade ringsim")
+        axes = read_json_attr(f, "axes", where)
+        if not isinstance(axes, list) or not all(isinstance(a, str) for a in axes):
+            raise ResultFileError(f"{where}: attribute 'axes' must be a JSON array of axis "
+                                  f"names")
+        n = read_attr(f, "n_runs", "int", where)
+        columns = {"run": read_array(f, "run", "iu", (n,), where),
+                   "run_id": read_array(f, "run_id", "S", (n,), where)}
+        for name in axes:
+            if name not in f:
+                raise ResultFileError(f"{where}: dataset {name!r} (an axis) is missing")
+            strings = h5py.check_string_dtype(f[name].dtype) is not None
+            columns[name] = read_array(f, name, "S" if strings else "fiub", (n,), where)
+        for name, _ in TEXT_FIELDS:
+            columns[name] = read_array(f, name, "S", (n,), where)
+        for name, _, kind, _ in METRICS:
+            if version < 2 and name in _NEW_IN_2:
+                columns[name] = np.full(n, np.nan)
+            else:
+                columns[name] = read_array(f, name, _KIND[kind], (n,), where)
+        units = {name: as_str(f[name].attrs.get("units", "1")) for name in columns
+                 if name in f}
+        sim_time = read_array(f, "timing/sim_time", "f", (n,), where)
+        summary = read_json_attr(f, "summary", where, default={})
+        if not isinstance(summary, dict):
+            raise ResultFileError(f"{where}: attribute 'summary' must be a JSON object")
+        attrs = {k: (as_str(v) if isinstance(v, (bytes, str)) else v)
+                 for k, v in f.attrs.items() if k != "summary"}
+        trajectories = tuple(f["runs"].keys()) if "runs" in f else ()
+    bad = sorted(set(columns["status"]) - set(STATUSES))
+    if bad:
+        raise ResultFileError(f"{where}: dataset 'status' holds {bad[0][:20]!r}, not one of "
+                              f"{', '.join(STATUSES)}")
+    return SweepData(path=Path(path), attrs=attrs, axes=tuple(axes), columns=columns,
+                     units=units, sim_time=sim_time, summary=summary,
+                     sweep_text=str(attrs.pop("sweep", "")),
+                     base_scenario=str(attrs.pop("base_scenario", "")),
+                     trajectories=trajectories)
+
+
+def sweep_table(path):
+    """The metrics table of a sweep file as a :class:`pandas.DataFrame`.
+
+    One row per run, indexed by ``run`` (the expansion index), with the columns ``run_id``,
+    every axis, ``avs``, ``formation_kind``, ``status``, ``error`` and the metrics;
+    ``settled`` and ``collided`` are booleans.  Units: ``df.attrs["units"]``.
+    """
+    import pandas as pd
+
+    data = read_sweep(path)
+    cols = dict(data.columns)
+    run = cols.pop("run")
+    for name, _, kind, _ in METRICS:
+        if kind == "bool":
+            cols[name] = cols[name].astype(bool)
+    df = pd.DataFrame(cols, index=pd.Index(run, name="run"))
+    df.attrs["units"] = data.units
+    return df
+
+
+def read_trajectory(path, run_id):
+    """Stored trajectories of one run (``--save-trajectories``).
+
+    Returns
+    -------
+    dict
+        ``time`` (T,) [s], ``vehicle`` (n,), ``position`` (T, n) [m], ``velocity`` (T, n)
+        [m/s].
+    """
+    with _open(path) as f:
+        if "runs" not in f or run_id not in f["runs"]:
+            raise ResultFileError(f"{path} has no trajectories for run {run_id!r} (sweep "
+                                  f"with --save-trajectories to store them)")
+        g, where = f["runs"][run_id], f"sweep file {path}, run {run_id}"
+        time = read_array(g, "time", "f", (None,), where)
+        vehicle = read_array(g, "vehicle", "iu", (None,), where)
+        shape = (time.size, vehicle.size)
+        return {"time": time, "vehicle": vehicle,
+                "position": read_array(g, "position", "f", shape, where),
+                "velocity": read_array(g, "velocity", "f", shape, where)}

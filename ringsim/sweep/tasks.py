@@ -1,0 +1,155 @@
+"""What runs where in a sweep: the designs (driver) and the chunks of runs (workers).
+
+The driver designs the H2 gain of every distinct design once (:func:`plan_designs`): the key
+is :func:`ringsim.design.cache.design_key` of the scenario's nominal linearisation, computed
+once per combination of the axes that can change it (those touching ``ring``, ``hdv``, ``av``
+or ``limits``), not once per point.  Designing in the driver keeps the gains, hence the runs,
+bitwise identical whatever the executor or the worker count.
+
+A task is a chunk of points (:class:`Chunk`): the base scenario document, each point's
+overrides and the gain of each design key it uses.  The worker builds each point's scenario,
+simulates it and returns one record per point (:mod:`ringsim.sweep.records`), plus the
+trajectories when asked.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass
+
+from ..errors import RingsimError, SweepError
+
+__all__ = ["Chunk", "run_chunk", "plan_designs", "warm_up", "PRELOAD", "DESIGN_DOMAINS"]
+
+#: Sections whose keys can change a design (n, AV ids, drivers, v*, γ).
+DESIGN_DOMAINS = frozenset({"ring", "hdv", "av", "limits"})
+
+#: Modules a local pool's forkserver imports before forking workers.
+PRELOAD = ("numba", "scipy.linalg", "h5py", "ringsim.sim", "ringsim.sim._kernel",
+           "ringsim.sweep.tasks")
+
+
+@dataclass(frozen=True, eq=False)
+class Chunk:
+    """A task: points of one sweep to simulate in a worker.
+
+    Attributes
+    ----------
+    base_doc : dict
+        The resolved base scenario as a document.
+    base_dir : str
+        Folder relative gains files are resolved against.
+    points : tuple of (int, str, tuple, object)
+        ``(index, run_id, overrides, design key or None)``.
+    gains : dict
+        Design key → gain ``K`` (k, 2n).
+    trajectories : bool
+        Also return ``time``, ``position`` and ``velocity`` of each run.
+    """
+
+    base_doc: dict
+    base_dir: str
+    points: tuple
+    gains: dict
+    trajectories: bool = False
+
+
+def _scenario(chunk, overrides):
+    from ..config.overrides import apply_overrides
+    from ..sim.scenariofile import scenario_from_dict
+    from .definition import _resolve_gains
+
+    return scenario_from_dict(_resolve_gains(apply_overrides(chunk.base_doc, list(overrides)),
+                                             chunk.base_dir))
+
+
+def run_chunk(chunk):
+    """Simulate a chunk (executes in a worker).
+
+    Returns
+    -------
+    list of (dict, dict or None)
+        Per point its record and, with ``chunk.trajectories``, its trajectory.
+    """
+    from ..sim.simulation import simulate
+    from .records import failed_record, run_record
+
+    out = []
+    for index, rid, overrides, key in chunk.points:
+        t0 = time.perf_counter()
+        scenario = None
+        try:
+            scenario = _scenario(chunk, overrides)
+            run = simulate(scenario, gains=None if key is None else chunk.gains[key])
+        except RingsimError as exc:
+            out.append((failed_record(index, rid, exc, scenario,
+                                      time.perf_counter() - t0), None))
+            continue
+        rec = run_record(index, rid, run, time.perf_counter() - t0)
+        traj = ({"time": run.time, "position": run.position, "velocity": run.velocity}
+                if chunk.trajectories else None)
+        out.append((rec, traj))
+    return out
+
+
+def plan_designs(sweep, indices):
+    """Design key (or None) of every point of ``indices``, and the scenario to design each key.
+
+    Returns
+    -------
+    keys : dict of int to object
+        Point index → design key (None: the point designs no gain).
+    designs : dict
+        Design key → ``(scenario, error)``: a scenario to design it from, or the
+        :class:`~ringsim.errors.RingsimError` that makes its points fail.
+    """
+    from ..design.cache import design_key
+    from ..sim.controller import design_ring
+
+    relevant = [j for j, a in enumerate(sweep.axes) if a.domains & DESIGN_DOMAINS]
+    by_combo, keys, designs = {}, {}, {}
+    for index in indices:
+        coords = sweep.coords(index)
+        combo = tuple(coords[j][1] for j in relevant)
+        combo_key = tuple(repr(c) for c in combo)
+        if combo_key not in by_combo:
+            pairs = [kv for j, v in zip(relevant, combo) for kv in sweep.axes[j].overrides(v)]
+            try:
+                scenario = sweep.scenario_of(pairs)
+                if scenario.av.controller != "h2":
+                    by_combo[combo_key] = None
+                else:
+                    key = design_key(design_ring(scenario), scenario.av.gamma)
+                    designs.setdefault(key, (scenario, None))
+                    by_combo[combo_key] = key
+            except (RingsimError, SweepError) as exc:
+                key = ("error", combo_key)
+                designs[key] = (None, exc)
+                by_combo[combo_key] = key
+        keys[index] = by_combo[combo_key]
+    return keys, designs
+
+
+def warm_up():
+    """Import the simulator and load the compiled kernel in this process.
+
+    A tiny all-human ring is simulated: it has the kernel's argument types, so numba loads the
+    cached machine code of the real runs (or compiles it once) here rather than in a timed
+    run.
+    """
+    import os
+
+    from ..sim.scenariofile import scenario_from_dict
+    from ..sim.simulation import simulate
+
+    tiny = scenario_from_dict({"ring": {"vehicles": 3}, "av": {"ids": [], "controller": "human"},
+                               "integrator": {"horizon": 0.02, "log_interval": 0.01}})
+    simulate(tiny)
+    return os.getpid()
+
+
+def chunks(items, size):
+    """``items`` in consecutive chunks of at most ``size``."""
+    it = iter(items)
+    return list(iter(lambda: tuple(itertools.islice(it, size)), ()))
