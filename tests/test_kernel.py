@@ -80,7 +80,7 @@ def make_ring(n=10, av=(), *, model=0, ctrl=0, K=None, acc_gain=None, delay_step
         log_p=np.full((n_log, n), np.nan), log_v=np.full((n_log, n), np.nan),
         log_a=np.full((n_log, n), np.nan), log_s=np.full((n_log, n), np.nan),
         log_u=np.full((n_log, k), np.nan), eb_steps=np.zeros(n, dtype=np.int64),
-        events=np.full((max_events, 3), -7, dtype=np.int64), out=np.full(8, np.nan),
+        events=np.full((max_events, 3), -7, dtype=np.int64), out=np.full(11, np.nan),
     )
 
 

@@ -150,20 +150,28 @@ def test_lq_cost_validation():
 
 def test_summarise_fields():
     t, v = _synthetic()
-    out = np.array([12.5, 0, -1, -1, 3, 600, 4.25, 11.0])
-    s = metrics.summarise(t, v, out, np.array([0, 2, 5, 0, 0]), t0=30.0)
+    # cost 12.5 of which 10 in the window of 600 - 100 = 500 steps of 0.01 s, spread and
+    # mean speed sums over those 500 steps
+    out = np.array([12.5, 0, -1, -1, 3, 600, 4.25, 11.0, 10.0, 250.0, 7500.0])
+    s = metrics.summarise(t, v, out, np.array([0, 2, 5, 0, 0]), t0=30.0, dt=0.01,
+                          burn_in=100)
     assert s == {
-        "settling_time": pytest.approx(12.0, abs=1e-9), "settled": True, "lq_cost": 12.5,
-        "min_spacing": 4.25, "min_speed": 11.0, "emergency_braking_steps": 7,
-        "collided": False, "final_mean_speed": pytest.approx(float(v[-1].mean()), abs=0),
+        "settling_time": pytest.approx(12.0, abs=1e-9), "settled": True,
+        "settling_applicable": True, "lq_cost": 12.5, "lq_cost_rate": 2.0, "speed_std": 0.5,
+        "mean_speed": 15.0, "min_spacing": 4.25, "min_speed": 11.0,
+        "emergency_braking_steps": 7, "collided": False,
+        "final_mean_speed": pytest.approx(float(v[-1].mean()), abs=0),
     }
+    noisy = metrics.summarise(t, v, out, np.array([0, 2, 5, 0, 0]), t0=30.0, dt=0.01,
+                              noise=True)
+    assert math.isnan(noisy["settling_time"]) and not noisy["settling_applicable"]
     assert type(s["emergency_braking_steps"]) is int and type(s["collided"]) is bool
 
 
 def test_summarise_collision_and_non_finite():
     t, v = _synthetic()
     v[300:] = np.nan
-    out = np.array([1.0, 1, 300, 4, 1, 300, -0.01, 0.0])
+    out = np.array([1.0, 1, 300, 4, 1, 300, -0.01, 0.0, 1.0, 0.0, 0.0])
     s = metrics.summarise(t, v, out, np.zeros(5, dtype=np.int64), t0=30.0)
     assert s["collided"] is True and s["settled"] is False and math.isnan(s["settling_time"])
     out[1] = 2
@@ -173,7 +181,7 @@ def test_summarise_collision_and_non_finite():
 
 def test_summarise_without_perturbation_measures_from_start():
     t, v = _synthetic(t_out=(0.0, 5.0))
-    s = metrics.summarise(t, v, np.zeros(8), np.zeros(5), t0=None)
+    s = metrics.summarise(t, v, np.zeros(11), np.zeros(5), t0=None)
     assert s["settling_time"] == pytest.approx(5.0, abs=1e-9)
 
 

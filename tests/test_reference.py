@@ -13,7 +13,6 @@ trajectory, the designed gains and the paper sweep's table.
   settling times are the 0.1 values rounded.
 """
 
-import copy
 import hashlib
 import json
 from pathlib import Path

@@ -255,7 +255,7 @@ def test_same_seed_same_run_different_seed_different_run():
     c = simulate(load_scenario(PAPER["uniform"], over + ["hdv.seed=1"]))
     for name in ("position", "velocity", "acceleration", "spacing", "command", "tau"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
-    assert a.metrics == b.metrics and a.seeds == {"hdv": 0} and c.seeds == {"hdv": 1}
+    assert a.metrics == b.metrics and a.seeds["hdv"] == 0 and c.seeds["hdv"] == 1
     assert not np.array_equal(a.hdv_params["alpha"], c.hdv_params["alpha"])
     assert not np.array_equal(a.tau, c.tau)
     assert np.abs(a.velocity - c.velocity).max() > 1e-3

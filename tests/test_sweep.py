@@ -52,6 +52,26 @@ formation = ["uniform", "platoon"]
 "av.start" = 4
 """
 
+# Persistent noise on every vehicle, its seed swept: the executor-identity tests use it, so
+# the noise streams are checked to be identical whatever runs them.
+NOISY = SMALL_BASE + """
+[base.noise]
+sigma = 0.1
+
+[axes]
+formation = ["uniform", "platoon"]
+"noise.seed" = [0, 1, 2]
+"perturbation.1.vehicle" = "1..4"
+
+[variants.formation.uniform]
+"av.formation" = "uniform"
+"av.start" = 1
+
+[variants.formation.platoon]
+"av.formation" = "platoon"
+"av.start" = 4
+"""
+
 # One variant collides (human AVs, no emergency braking, a brutal braking), one cannot read
 # its gains file: both are recorded and the good runs finish.
 FAILING = SMALL_BASE + """
@@ -243,18 +263,22 @@ def test_serial_equals_direct_simulation_and_designs_shared(tmp_path):
     assert not (tmp_path / "serial.h5.work").exists()
 
 
-def test_pool_identical_to_serial(tmp_path):
-    s = load_sweep(write(tmp_path, SMALL))
+def test_pool_identical_to_serial_for_any_chunk_size(tmp_path):
+    s = load_sweep(write(tmp_path, NOISY))
     run_sweep(s, tmp_path / "serial.h5", workers=1, progress=False)
-    r = run_sweep(s, tmp_path / "pool.h5", workers=2, chunksize=2, progress=False)
-    assert "process pool" in r.executor and r.ran == 24
-    assert_same_table(tmp_path / "serial.h5", tmp_path / "pool.h5")
-    assert read_sweep(tmp_path / "pool.h5").summary == read_sweep(tmp_path / "serial.h5").summary
+    table = sweep_table(tmp_path / "serial.h5")
+    assert table["lq_cost"].nunique() == 24  # noise seeds and positions all differ
+    for chunk in (1, 5, 24):
+        out = tmp_path / f"pool{chunk}.h5"
+        r = run_sweep(s, out, workers=2, chunksize=chunk, progress=False)
+        assert "process pool" in r.executor and r.ran == 24
+        assert_same_table(tmp_path / "serial.h5", out)
+        assert read_sweep(out).summary == read_sweep(tmp_path / "serial.h5").summary
 
 
 def test_dask_local_cluster_identical_to_serial(tmp_path):
     pytest.importorskip("distributed")
-    s = load_sweep(write(tmp_path, SMALL))
+    s = load_sweep(write(tmp_path, NOISY))
     run_sweep(s, tmp_path / "serial.h5", workers=1, progress=False)
     # a real LocalCluster of 2 worker processes (a few seconds to start)
     r = run_sweep(s, tmp_path / "dask.h5", dask_local=True, workers=2, progress=False)

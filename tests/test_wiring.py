@@ -193,14 +193,37 @@ def test_av_spacing_sets_the_equilibrium():
 # -- [integrator] -------------------------------------------------------------------------------
 
 def test_schemes_update_positions_by_their_rule():
-    for scheme in ("ballistic", "euler"):
+    for scheme in ("ballistic", "semi-implicit", "euler"):
         run = rs.simulate(scenario(integrator={"scheme": scheme}))
         p, v = run.position, run.velocity
         if scheme == "ballistic":
             expected = p[:-1] + (v[:-1] + v[1:]) * 0.5 * DT
+        elif scheme == "semi-implicit":
+            expected = p[:-1] + v[1:] * DT
         else:
             expected = p[:-1] + v[:-1] * DT
         np.testing.assert_array_equal(p[1:], expected, err_msg=scheme)
+        # v_(k+1) = clip(v_k + a_k dt) in every scheme
+        np.testing.assert_array_equal(v[1:], np.clip(v[:-1] + run.acceleration[:-1] * DT,
+                                                     0.0, 30.0), err_msg=scheme)
+
+
+def test_vehicle_lengths_make_the_spacing_a_gap():
+    run = rs.simulate(scenario(hdv={"length": 5.0}, av={"length": 4.0}))
+    lengths = np.where(run.is_av, 4.0, 5.0)
+    np.testing.assert_array_equal(run.equilibrium.lengths, lengths)
+    assert run.equilibrium.length == pytest.approx((run.equilibrium.s_eq + lengths).sum(),
+                                                   abs=1e-9)
+    p, L = run.position, run.equilibrium.length
+    gaps = np.empty_like(p)
+    gaps[:, 1:] = p[:, :-1] - p[:, 1:] - lengths[:-1]
+    gaps[:, 0] = p[:, -1] + L - p[:, 0] - lengths[-1]
+    np.testing.assert_array_equal(run.spacing, gaps)
+    # the drivers react to the gap: the same run as point masses on the shorter ring
+    point = rs.simulate(scenario())
+    np.testing.assert_allclose(run.velocity, point.velocity, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(rs.design_gain(run.scenario).K,
+                                  rs.design_gain(point.scenario).K)
 
 
 def test_horizon_dt_and_log_interval():

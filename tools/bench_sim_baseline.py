@@ -33,7 +33,7 @@ __all__ = ["numpy_simulate", "reference_case", "run_kernel", "run_numpy", "main"
 
 # flat name -> (group, field) of the kernel's named inputs
 _FLAT = {"p": ("state", "position"), "v": ("state", "velocity"), "a": ("state", "acceleration"),
-         "L": ("veh", "length"), "model": ("veh", "model"), "hdv_par": ("veh", "hdv_par"),
+         "L": ("veh", "length"), "lengths": ("veh", "lengths"), "model": ("veh", "model"), "hdv_par": ("veh", "hdv_par"),
          "role": ("veh", "role"), "av_index": ("veh", "av_index"), "tau": ("veh", "tau"),
          "s_eq": ("veh", "s_eq"), "v_eq": ("veh", "v_eq"), "ctrl": ("ctrl", "kind"),
          "K": ("ctrl", "K"), "acc_gain": ("ctrl", "acc_gain"),
@@ -46,7 +46,8 @@ _FLAT = {"p": ("state", "position"), "v": ("state", "velocity"), "a": ("state", 
          "dt": ("integ", "dt"), "n_steps": ("integ", "n_steps"), "scheme": ("integ", "scheme"),
          "log_every": ("integ", "log_every"), "stop_on_collision": ("integ", "stop_on_collision"),
          "gamma_s": ("weights", "gamma_s"), "gamma_v": ("weights", "gamma_v"),
-         "gamma_u": ("weights", "gamma_u"), "log_p": ("out", "position"),
+         "gamma_u": ("weights", "gamma_u"), "burn_in": ("weights", "burn_in"),
+         "log_p": ("out", "position"),
          "log_v": ("out", "velocity"), "log_a": ("out", "acceleration"),
          "log_s": ("out", "spacing"), "log_u": ("out", "command"), "eb_steps": ("out", "eb_steps"),
          "events": ("out", "events"), "out": ("out", "out")}
@@ -62,7 +63,7 @@ def flat_from_groups(groups):
 def groups_from_flat(flat):
     """The kernel's positional arguments (namedtuples built by keyword) from a flat dict;
     missing noise means none."""
-    from ringsim.sim import _kernel as k
+    from ringsim.sim import groups as k
 
     cls = {"state": k.State, "veh": k.Vehicles, "ctrl": k.Controller, "lim": k.Limits,
            "pert": k.Perturbations, "noise": k.Noise, "integ": k.Integrator,
@@ -70,6 +71,8 @@ def groups_from_flat(flat):
     flat = dict(flat)
     flat.setdefault("noise_vehicle", np.zeros(0, dtype=np.int64))
     flat.setdefault("noise_w", np.zeros((0, 0)))
+    flat.setdefault("lengths", np.zeros(flat["p"].shape[0]))
+    flat.setdefault("burn_in", 0)
     fields = {g: {} for g in _ORDER}
     for name, (g, f) in _FLAT.items():
         fields[g][f] = flat[name]
@@ -89,7 +92,7 @@ def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain
                    saturate_cmd, pert_vehicle, pert_start, pert_stop, pert_acc, dt, n_steps,
                    scheme, log_every, stop_on_collision, gamma_s, gamma_v, gamma_u,
                    log_p, log_v, log_a, log_s, log_u, eb_steps, events, out,
-                   noise_vehicle=None, noise_w=None):
+                   noise_vehicle=None, noise_w=None, lengths=None, burn_in=0):
     """NumPy reimplementation of :func:`ringsim.sim._kernel.simulate_kernel` (flat inputs).
 
     Same contract as the kernel: ``p, v, a`` are updated in place, the preallocated outputs
@@ -99,12 +102,13 @@ def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain
     n = p.shape[0]
     av_index = np.asarray(av_index, dtype=np.int64)
     noise_vehicle = np.zeros(0, dtype=np.int64) if noise_vehicle is None else noise_vehicle
+    lengths = np.zeros(n) if lengths is None else np.asarray(lengths, dtype=float)
     is_av = np.asarray(role) == 1
     hdv = ~is_av
     tau = np.asarray(tau, dtype=float)
     no_lag = tau <= 0.0
     with np.errstate(divide="ignore"):
-        if scheme == 0:
+        if scheme != 1:  # ballistic and semi-implicit: the exact lag
             lag = np.where(no_lag, 0.0, np.exp(-dt / np.where(no_lag, 1.0, tau)))
         else:
             lag = np.where(no_lag, 0.0, dt / np.where(no_lag, 1.0, tau))
@@ -115,8 +119,8 @@ def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain
 
     def spacing(pos):
         s = np.empty(n)
-        s[1:] = pos[:-1] - pos[1:]
-        s[0] = pos[-1] + L - pos[0]
+        s[1:] = pos[:-1] - pos[1:] - lengths[:-1]
+        s[0] = pos[-1] + L - pos[0] - lengths[-1]
         return s
 
     def car_following(s, v):
@@ -133,7 +137,7 @@ def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain
 
     s = spacing(p)
     min_s, min_v = s.min(), v.min()
-    cost = 0.0
+    cost = cost_window = spread_sum = mean_sum = 0.0
     status, stop_step, stop_vehicle, n_events, steps_done = 0, -1, -1, 0, n_steps
     eb_prev = np.zeros(n, dtype=bool)
     event_list = []
@@ -187,16 +191,25 @@ def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain
         for i in np.flatnonzero(braking & ~eb_prev):
             event_list.append((k, i, 0))
         eb_prev = braking
-        cost += dt * (gamma_s * np.sum(x[:n] ** 2) + gamma_v * np.sum(x[n:] ** 2)
-                      + gamma_u * np.sum(own[av_index] ** 2))
+        step_cost = dt * (gamma_s * np.sum(x[:n] ** 2) + gamma_v * np.sum(x[n:] ** 2)
+                          + gamma_u * np.sum(own[av_index] ** 2))
+        cost += step_cost
+        if k >= burn_in:
+            cost_window += step_cost
+            spread_sum += np.std(v)
+            mean_sum += np.mean(v)
 
         v_new = np.clip(v + acc * dt, 0.0, v_max)
         if scheme == 0:
             p += (v + v_new) / 2.0 * dt
-            a_av = u + (a[av_index] - u) * lag
+        elif scheme == 2:
+            p += v_new * dt
         else:
             p += v * dt
+        if scheme == 1:
             a_av = a[av_index] + lag * (u - a[av_index])
+        else:
+            a_av = u + (a[av_index] - u) * lag
         v[:] = v_new
         a[av_index[~no_lag]] = a_av[~no_lag]
 
@@ -214,9 +227,9 @@ def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain
         if not stop_on_collision and (s_new < 0.0).any():
             # a collided vehicle is held at zero spacing, at most at its leader's speed
             for i in range(n):
-                gap = p[i - 1] - p[i] if i > 0 else p[n - 1] + L - p[0]
+                gap = (p[i - 1] - p[i] if i > 0 else p[n - 1] + L - p[0]) - lengths[i - 1]
                 if gap < 0.0:
-                    p[i] = p[i - 1] if i > 0 else p[n - 1] + L
+                    p[i] = (p[i - 1] if i > 0 else p[n - 1] + L) - lengths[i - 1]
                     v[i] = min(v[i], v[i - 1])
                     gap = 0.0
                 s_new[i] = gap
@@ -229,7 +242,8 @@ def numpy_simulate(p, v, a, L, model, hdv_par, role, av_index, ctrl, K, acc_gain
     n_events = len(event_list)
     for e, row in enumerate(event_list[:events.shape[0]]):
         events[e] = row
-    out[:] = [cost, status, stop_step, stop_vehicle, n_events, steps_done, min_s, min_v]
+    out[:] = [cost, status, stop_step, stop_vehicle, n_events, steps_done, min_s, min_v,
+              cost_window, spread_sum, mean_sum]
 
 
 def _lqr_gain(n, av_index, alpha1, alpha2, alpha3, gammas):

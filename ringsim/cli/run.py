@@ -42,9 +42,16 @@ def _essentials(scenario):
 
 
 def _metrics(metrics):
-    keys = ("settling_time", "settled", "lq_cost", "collided", "min_spacing", "min_speed",
-            "emergency_braking_steps", "events", "steps")
-    return {k: metrics[k] for k in keys}
+    out = {}
+    if metrics.get("settling_applicable", True):
+        out.update(settling_time=metrics["settling_time"], settled=metrics["settled"])
+    else:
+        out.update(settling_time="n/a (noise)", settled="n/a (noise)")
+    keys = ("lq_cost", "lq_cost_rate", "speed_std", "mean_speed", "final_mean_speed",
+            "collided", "min_spacing", "min_speed", "emergency_braking_steps", "events",
+            "steps")
+    out.update({k: metrics[k] for k in keys if k in metrics})
+    return out
 
 
 def run(args):

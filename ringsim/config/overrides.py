@@ -4,8 +4,8 @@ An override is a string ``"key=value"`` (the value is TOML; a bare word that is 
 is taken as a string; an empty value removes the key, back to its default) or an already
 parsed pair ``(key, value)``.  ``perturbation.N.key`` addresses the N-th perturbation (1-based;
 N = count + 1 appends one).  Keys that replace each other (:data:`EXCLUSIVE_KEYS`: ``av.ids``
-vs ``av.formation``/``count``/``start``, ``ring.length`` vs ``ring.v_eq``) drop their
-counterpart from the same table, and :func:`apply_overrides` reports every key it dropped so
+vs ``av.formation``/``count``/``start``, ``ring.length`` vs ``ring.v_eq``; a formation that
+places its own AVs drops ``av.start``) drop their counterpart from the same table, and :func:`apply_overrides` reports every key it dropped so
 the caller can say so.
 """
 
@@ -17,13 +17,17 @@ import tomllib
 from ..errors import ScenarioError
 from .toml import MAX_DEPTH, check_depth
 
-__all__ = ["apply_overrides", "parse_value", "EXCLUSIVE_KEYS"]
+__all__ = ["apply_overrides", "parse_value", "EXCLUSIVE_KEYS", "DROPPED_BY_VALUE"]
 
 #: Setting the key on the left removes the keys on the right from the same table.
 EXCLUSIVE_KEYS = {("av", "ids"): ("formation", "count", "start"),
                   ("av", "formation"): ("ids",), ("av", "count"): ("ids",),
                   ("av", "start"): ("ids",),
                   ("ring", "length"): ("v_eq",), ("ring", "v_eq"): ("length",)}
+
+#: Setting the key on the left to one of the values removes the keys on the right: a formation
+#: that places its own AVs has no first AV (``av.start``).
+DROPPED_BY_VALUE = {("av", "formation"): (("optimal", "worst", "random"), ("start",))}
 
 
 def parse_value(text):
@@ -101,7 +105,11 @@ def apply_overrides(d, overrides, replaced=None):
             table.pop(last, None)
             continue
         table[last] = value
-        dropped = [f"{parts[0]}.{other}" for other in EXCLUSIVE_KEYS.get(parts, ())
+        others = EXCLUSIVE_KEYS.get(parts, ())
+        values, extra = DROPPED_BY_VALUE.get(parts, ((), ()))
+        if value in values:
+            others = others + extra
+        dropped = [f"{parts[0]}.{other}" for other in others
                    if table.pop(other, None) is not None]
         if dropped and replaced is not None:
             replaced.append((key, dropped))

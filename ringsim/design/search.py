@@ -15,7 +15,8 @@ from ..model.formation import (Formation, check_count, ids_of, mask_of, necklace
 from .setfunction import SetFunction
 
 __all__ = ["ScoredFormation", "OptimalFormation", "optimal_formation", "optimal_for",
-           "SEARCH_METHODS", "GREEDY_THRESHOLD", "EXHAUSTIVE_LIMIT"]
+           "searched_formation", "SearchedFormation", "formation_cache", "SEARCH_METHODS",
+           "GREEDY_THRESHOLD", "EXHAUSTIVE_LIMIT"]
 
 SEARCH_METHODS = ("auto", "exhaustive", "greedy")
 
@@ -217,3 +218,55 @@ def _local_search(f, mask, sign):
             break
         mask, value = best_mask, sign * best_val
     return ScoredFormation(Formation(n, ids_of(mask)).canonical(), float(value))
+
+
+# -- formations of the simulator ---------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SearchedFormation:
+    """The formation the search picked for a scenario (``av.formation = "optimal"|"worst"``).
+
+    Attributes
+    ----------
+    avs : tuple of int
+        AV ids.
+    J : float
+        Its J2 [s³/m²].
+    method : {"exhaustive", "greedy"}
+    """
+
+    avs: tuple
+    J: float
+    method: str
+
+
+#: Searched formations by their inputs ``(n, k, α1, α2, α3, γ, kind, method)``: a sweep's
+#: driver fills it and ships the entries with the runs, so each distinct search runs once.
+formation_cache = {}
+
+
+def searched_formation(ring, k, gamma, kind, method="auto"):
+    """The best (``kind="optimal"``) or worst (``"worst"``) formation of ``k`` AVs by J2.
+
+    Parameters
+    ----------
+    ring : MixedRing
+        The drivers (formation ignored).
+    k : int
+    gamma : (float, float, float)
+    kind : {"optimal", "worst"}
+    method : {"auto", "exhaustive", "greedy"}
+
+    Returns
+    -------
+    SearchedFormation
+        Cached in :data:`formation_cache` by its inputs.
+    """
+    key = (ring.n, k, *ring.coefficients, tuple(gamma), kind, method)
+    found = formation_cache.get(key)
+    if found is None:
+        r = optimal_for(SetFunction(ring, gamma=gamma), k, method)
+        best = r.best if kind == "optimal" else r.worst
+        found = formation_cache[key] = SearchedFormation(avs=best.avs, J=best.J,
+                                                         method=r.method)
+    return found

@@ -4,11 +4,12 @@ equilibrium.  Both halves — the linear design and the nonlinear simulation —
 from .carfollow import IDM, OVM, LinearCoefficients, hdv_model
 from .equilibrium import Equilibrium, equilibrium_positions, solve_equilibrium
 from .formation import (Formation, canonical, check_count, classify, gaps, ids_of, mask_of,
-                        necklace_count, platoon, rotation_classes, rotation_key, uniform,
-                        validate_ids)
-from .population import Population, draw_population
+                        necklace_count, platoon, random_formation, rotation_classes,
+                        rotation_key, uniform, validate_ids)
+from .population import Population, draw_population, initial_deviations, noise_samples
 
 __all__ = ["OVM", "IDM", "LinearCoefficients", "hdv_model", "Formation", "platoon", "uniform",
            "classify", "canonical", "gaps", "validate_ids", "check_count", "rotation_classes",
            "necklace_count", "mask_of", "ids_of", "rotation_key", "Population",
-           "draw_population", "Equilibrium", "solve_equilibrium", "equilibrium_positions"]
+           "draw_population", "initial_deviations", "noise_samples", "random_formation",
+           "Equilibrium", "solve_equilibrium", "equilibrium_positions"]

@@ -23,7 +23,7 @@ from ..errors import FormationError
 
 __all__ = ["Formation", "platoon", "uniform", "classify", "validate_ids", "rotation_classes",
            "necklace_count", "canonical", "gaps", "check_count", "mask_of", "ids_of",
-           "rotation_key"]
+           "rotation_key", "random_formation"]
 
 
 def _check_n(n, minimum=1):
@@ -165,6 +165,14 @@ def uniform(n, k, start=1):
     k = check_count(n, k)
     start = _check_start(n, start)
     return Formation(n, tuple((start - 1 + j * n // k) % n + 1 for j in range(k)))
+
+
+def random_formation(n, k, seed):
+    """``k`` distinct AV ids drawn uniformly from 1..n with ``numpy.random.default_rng(seed)``."""
+    n = _check_n(n)
+    k = check_count(n, k)
+    ids = np.random.default_rng(seed).choice(n, size=k, replace=False) + 1
+    return Formation(n, tuple(int(i) for i in ids))
 
 
 def _check_start(n, start):

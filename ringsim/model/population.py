@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Population", "draw_population"]
+__all__ = ["Population", "draw_population", "initial_deviations", "noise_samples"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,3 +61,45 @@ def draw_population(n, nominal, spread, tau, tau_spread, seed):
     for arr in (*params.values(), lags):
         arr.setflags(write=False)
     return Population(hdv=params, tau=lags, seed=seed)
+
+
+def initial_deviations(n, spacing_spread, speed_spread, seed):
+    """Deviations of a start away from the equilibrium (spec §7).
+
+    ``n`` spacing deviations ``U[-spacing_spread, spacing_spread]`` shifted to sum to zero (so
+    the ring length stays exact), then ``n`` speed deviations ``U[-speed_spread,
+    speed_spread]``, both from ``numpy.random.default_rng(seed)``.
+
+    Returns
+    -------
+    ds, dv : ndarray, shape (n,)
+        Spacing [m] and speed [m/s] deviations, per vehicle id 1..n.
+    """
+    rng = np.random.default_rng(seed)
+    ds = rng.uniform(-spacing_spread, spacing_spread, n)
+    dv = rng.uniform(-speed_spread, speed_spread, n)
+    return ds - ds.mean(), dv
+
+
+def noise_samples(vehicles, n_steps, seed):
+    """Standard normal samples of the acceleration noise, one stream per vehicle.
+
+    Vehicle id ``i`` draws ``n_steps`` values from ``numpy.random.default_rng([seed, i])``, so
+    its noise does not depend on which other vehicles are disturbed, on the horizon beyond its
+    own steps, on ``hdv.seed``, on the executor or on the chunking of a sweep.
+
+    Parameters
+    ----------
+    vehicles : sequence of int
+        Vehicle ids (1-based).
+    n_steps : int
+    seed : int
+
+    Returns
+    -------
+    ndarray, shape (n_steps, len(vehicles))
+    """
+    w = np.empty((n_steps, len(vehicles)))
+    for j, vid in enumerate(vehicles):
+        w[:, j] = np.random.default_rng([seed, int(vid)]).standard_normal(n_steps)
+    return w

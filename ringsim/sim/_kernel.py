@@ -1,8 +1,9 @@
 """Fixed-step integration loop of the nonlinear ring simulation (private).
 
-The entry point :func:`simulate_kernel` takes its inputs as named groups (the namedtuples
-below, built by keyword in :mod:`ringsim.sim.prepare`), so no argument can be swapped or
-shifted silently; the time loop is split into small ``@njit`` helpers in QuantEcon's style.
+The entry point :func:`simulate_kernel` takes its inputs as named groups (the namedtuples of
+:mod:`ringsim.sim.groups`, built by keyword in :mod:`ringsim.sim.prepare`), so no argument can
+be swapped or shifted silently; the time loop is split into small ``@njit`` helpers in
+QuantEcon's style.
 The kernel validates nothing, draws no random numbers (noise arrives pre-drawn) and allocates
 nothing inside the loop; the caller reads the codes of :mod:`ringsim.sim.codes` back.  It runs
 unchanged under ``NUMBA_DISABLE_JIT=1`` (pure Python, bit-identical, slow), which is how the
@@ -11,8 +12,9 @@ tests check the jitted code.
 The physics is spec section 7 (``model.md``); the LQ cost is spec section 8.
 
 Vehicle index ``i`` (id ``i + 1``) follows index ``i - 1``; index 0 follows ``n - 1``.
-Positions are unwrapped and decrease along the platoon: ``s_i = p[i-1] - p[i]`` and
-``s_0 = p[n-1] + L - p[0]``; ``sdot_i = v[i-1] - v[i]``.
+Positions (fronts) are unwrapped and decrease along the platoon: ``s_i = p[i-1] - p[i] -
+l[i-1]`` (the gap to the leader's rear; ``l`` the lengths, 0 for point masses) and
+``s_0 = p[n-1] + L - p[0] - l[n-1]``; ``sdot_i = v[i-1] - v[i]``.
 
 Per step ``k`` (state at ``t_k = k dt``): accelerations are computed from the state at ``t_k``
 (HDV car-following law clipped to [a_min, a_max]; AV actuator state clipped, its command
@@ -25,73 +27,16 @@ not integrated, and it does not count towards the emergency-braking steps, event
 """
 
 import math
-from collections import namedtuple
 
 import numba
 import numpy as np
 
 from .codes import (CONTROL_FEEDBACK, EVENT_COLLISION, EVENT_EMERGENCY_BRAKING, OUT_COST,
-                    OUT_EVENTS, OUT_MIN_SPACING, OUT_MIN_SPEED, OUT_STATUS, OUT_STEPS,
-                    OUT_STOP_STEP, OUT_STOP_VEHICLE, STATUS_COLLISION, STATUS_NONFINITE)
+                    OUT_COST_WINDOW, OUT_EVENTS, OUT_MEAN_SUM, OUT_MIN_SPACING, OUT_MIN_SPEED,
+                    OUT_SPREAD_SUM, OUT_STATUS, OUT_STEPS, OUT_STOP_STEP, OUT_STOP_VEHICLE,
+                    STATUS_COLLISION, STATUS_NONFINITE)
 
-__all__ = ["simulate_kernel", "State", "Vehicles", "Controller", "Limits", "Perturbations",
-           "Noise", "Integrator", "Weights", "Outputs"]
-
-#: Initial positions [m], speeds [m/s], acceleration states [m/s^2], (n,) float64, updated in
-#: place to the final state.  An AV's ``acceleration`` is its actuator state; an HDV's input is
-#: ignored and receives the applied acceleration of the last evaluated state.
-State = namedtuple("State", ["position", "velocity", "acceleration"])
-
-#: The ring and its vehicles.
-#: ``length`` L [m]; ``model`` HDV law (0 OVM, 1 IDM); ``hdv_par`` (n, 6) per-vehicle
-#: parameters (OVM: alpha, beta, v_max, s_st, s_go, -; IDM: a, b, v0, s0, T, delta; rows of
-#: controlled AVs ignored); ``role`` (n,) int8, 0 HDV / 1 AV (a human-driven AV has role 0 but
-#: is in ``av_index``); ``av_index`` (k,) int64, increasing; ``tau`` (k,) actuator lag per AV
-#: [s] (0: the applied acceleration is the command); ``s_eq`` (n,) equilibrium spacing [m];
-#: ``v_eq`` equilibrium speed [m/s].
-Vehicles = namedtuple("Vehicles", ["length", "model", "hdv_par", "role", "av_index", "tau",
-                                   "s_eq", "v_eq"])
-
-#: The AV controller.  ``kind`` 0: ``u = -K x(t - delay_steps dt)`` with ``K`` (k, 2n) for
-#: ``x = [s - s_eq, v - v_eq]`` (while ``k < delay_steps`` the delayed state is the state at
-#: step 0); ``kind`` 1: the local law ``u_j = c0 s~_i + c1 v~_i + c2 v~_(i-1)`` with
-#: ``acc_gain`` (k, 3), undelayed.
-Controller = namedtuple("Controller", ["kind", "K", "acc_gain", "delay_steps"])
-
-#: Saturations [m/s^2], [m/s] and the two switches of spec section 7.
-Limits = namedtuple("Limits", ["a_min", "a_max", "v_max", "emergency_braking",
-                               "saturate_commands"])
-
-#: Forced accelerations: vehicle index, step window ``start <= k < stop`` (int64 arrays) and
-#: the acceleration [m/s^2] (not clipped; of overlapping windows of a vehicle the later wins).
-Perturbations = namedtuple("Perturbations", ["vehicle", "start", "stop", "accel"])
-
-#: Acceleration noise: vehicle indices (m,) int64 and the pre-drawn, pre-scaled samples
-#: ``w`` (n_steps, m) [m/s^2] added to their accelerations at each integrated step.
-Noise = namedtuple("Noise", ["vehicle", "w"])
-
-#: ``dt`` [s]; ``n_steps`` to integrate; ``scheme`` 0 ballistic (exact lag, trapezoidal
-#: positions), 1 explicit Euler; ``log_every`` steps between logged states;
-#: ``stop_on_collision`` end the run at the first collision (else the collided vehicle is held
-#: at zero spacing behind its leader, at no more than its leader's speed).
-Integrator = namedtuple("Integrator", ["dt", "n_steps", "scheme", "log_every",
-                                       "stop_on_collision"])
-
-#: LQ-cost weights ``(γs, γv, γu)`` [1/(m^2 s)], [1/(m^2/s)], [s^3/m^2].
-Weights = namedtuple("Weights", ["gamma_s", "gamma_v", "gamma_u"])
-
-#: Preallocated outputs.  ``position, velocity, acceleration, spacing`` (n_log, n) and
-#: ``command`` (n_log, k): row ``r`` holds step ``r * log_every`` (applied accelerations,
-#: commands after saturation and before the lag); ``eb_steps`` (n,) int64 steps in emergency
-#: braking (a vehicle under a perturbation is not braking by the rule); ``events``
-#: (max_events, 3) int64 rows ``(step, vehicle, kind)`` in time order (kind 0: emergency
-#: braking onset; kind 1: collision onset, spacing <= 0 at ``step`` and > 0 at ``step - 1``);
-#: ``out`` (8,) float64, the scalars indexed by the ``OUT_*`` codes of ``codes.py`` (the cost is
-#: the left Riemann sum ``sum_k dt (γs|s~_k|^2 + γv|v~_k|^2 + γu|a_AV,k|^2)``, ``a_AV`` without
-#: the noise).  When a run stops after ``m`` steps, rows ``0 .. (m - 1) // log_every`` were
-#: written; the rest are untouched.  After a non-finite state the state arrays are garbage.
-Outputs = namedtuple("Outputs", ["position", "velocity", "acceleration", "spacing",
-                                 "command", "eb_steps", "events", "out"])
+__all__ = ["simulate_kernel"]
 
 # error_model="numpy": a division by zero (only from an invalid state) gives inf/nan for the
 # non-finite check.  No fastmath: the results must be bit-identical to the pure Python run.
@@ -144,31 +89,40 @@ def _law_constants(veh, c_w, c_b):
 
 
 @_JIT
-def _lag_factors(tau, dt, ballistic, lag):
-    """Actuator factor per AV: ``exp(-dt/τ)`` (ballistic, exact for a held command) or
-    ``dt/τ`` (explicit Euler); ``τ == 0`` is flagged by a negative factor."""
+def _lag_factors(tau, dt, exact, lag):
+    """Actuator factor per AV: ``exp(-dt/τ)`` (exact for a held command) or ``dt/τ``
+    (explicit Euler); ``τ == 0`` is flagged by a negative factor."""
     for j in range(tau.shape[0]):
         if tau[j] <= 0.0:
             lag[j] = -1.0
-        elif ballistic:
+        elif exact:
             lag[j] = math.exp(-dt / tau[j])
         else:
             lag[j] = dt / tau[j]
 
 
 @_JIT
-def _spacings(p, L, s):
+def _gap(p, L, lengths, i):
+    """Gap of vehicle index ``i`` to its leader's rear [m]."""
     n = p.shape[0]
-    for i in range(n):
-        s[i] = p[i - 1] - p[i] if i > 0 else p[n - 1] + L - p[0]
+    if i > 0:
+        return p[i - 1] - p[i] - lengths[i - 1]
+    return p[n - 1] + L - p[0] - lengths[n - 1]
+
+
+@_JIT
+def _spacings(p, L, lengths, s):
+    for i in range(p.shape[0]):
+        s[i] = _gap(p, L, lengths, i)
 
 
 @_JIT
 def _error_state(s, v, veh, xrow):
-    """Write the error state at the current step into ``xrow``; ``(Σ s~², Σ v~²)``."""
+    """Write the error state at the current step into ``xrow``; ``(Σ s~², Σ v~², Σ v~)``."""
     n = s.shape[0]
     sum_s2 = 0.0
     sum_v2 = 0.0
+    sum_v = 0.0
     for i in range(n):
         es = s[i] - veh.s_eq[i]
         ev = v[i] - veh.v_eq
@@ -176,7 +130,8 @@ def _error_state(s, v, veh, xrow):
         xrow[n + i] = ev
         sum_s2 += es * es
         sum_v2 += ev * ev
-    return sum_s2, sum_v2
+        sum_v += ev
+    return sum_s2, sum_v2, sum_v
 
 
 @_JIT
@@ -303,14 +258,25 @@ def _step_cost(sum_s2, sum_v2, own, av_index, dt, w):
 
 
 @_JIT
-def _advance(p, v, a, acc, u, av_index, lag, dt, v_max, ballistic):
+def _window(sum_v2, sum_v, n, v_eq, o):
+    """Add one step to the persistent-disturbance sums (speed spread and mean speed)."""
+    mean = sum_v / n
+    var = sum_v2 / n - mean * mean
+    o[OUT_SPREAD_SUM] += math.sqrt(var) if var > 0.0 else 0.0
+    o[OUT_MEAN_SUM] += v_eq + mean
+
+
+@_JIT
+def _advance(p, v, a, acc, u, av_index, lag, dt, v_max, scheme):
     """State at ``t_{k+1}``.  The speed clamp changes v only (the logged acceleration is the
-    one used); the ballistic position update uses the clamped speed."""
+    one used); the ballistic and semi-implicit position updates use the clamped speed."""
     for i in range(p.shape[0]):
         vi = v[i]
         vn = _clip(vi + acc[i] * dt, 0.0, v_max)
-        if ballistic:
+        if scheme == 0:
             p[i] += (vi + vn) * 0.5 * dt
+        elif scheme == 2:
+            p[i] += vn * dt
         else:
             p[i] += vi * dt
         v[i] = vn
@@ -319,7 +285,7 @@ def _advance(p, v, a, acc, u, av_index, lag, dt, v_max, ballistic):
         f = lag[j]
         if f < 0.0:
             continue
-        if ballistic:
+        if scheme != 1:
             a[i] = u[j] + (a[i] - u[j]) * f
         else:
             a[i] = a[i] + f * (u[j] - a[i])
@@ -335,15 +301,15 @@ def _first_nonfinite(p, v, a):
 
 
 @_JIT
-def _collisions(step, p, v, s, L, hold, out):
+def _collisions(step, p, v, s, L, lengths, hold, out):
     """Spacings of the new state (into ``s``), collision events, minima.  With ``hold`` a
-    vehicle at or past its leader is put at zero spacing, at most at its leader's speed.
+    vehicle at or past its leader's rear is put at zero gap, at most at its leader's speed.
     Returns whether a collision began at ``step``."""
     n = p.shape[0]
     collided = False
     n_events = int(out.out[OUT_EVENTS])
     for i in range(n):
-        sn = p[i - 1] - p[i] if i > 0 else p[n - 1] + L - p[0]
+        sn = _gap(p, L, lengths, i)
         if sn <= 0.0 and s[i] > 0.0:
             if n_events < out.events.shape[0]:
                 out.events[n_events, 0] = step
@@ -357,7 +323,7 @@ def _collisions(step, p, v, s, L, hold, out):
             collided = True
         if hold and sn < 0.0:
             il = i - 1 if i > 0 else n - 1
-            p[i] = p[il] if i > 0 else p[n - 1] + L
+            p[i] = (p[il] if i > 0 else p[n - 1] + L) - lengths[il]
             if v[i] > v[il]:
                 v[i] = v[il]
             sn = 0.0
@@ -385,12 +351,12 @@ def simulate_kernel(state, veh, ctrl, lim, pert, noise, integ, weights, out):
     integ : Integrator
     weights : Weights
     out : Outputs
-        See the namedtuples of this module for every field, its shape and units.
+        See :mod:`ringsim.sim.groups` for every field, its shape and units.
     """
     p, v, a = state.position, state.velocity, state.acceleration
     n = p.shape[0]
     k_av = veh.av_index.shape[0]
-    ballistic = integ.scheme == 0
+    scheme = integ.scheme
     dt = integ.dt
     n_steps = integ.n_steps
 
@@ -413,7 +379,7 @@ def simulate_kernel(state, veh, ctrl, lim, pert, noise, integ, weights, out):
     c_b = np.zeros(n)
     _law_constants(veh, c_w, c_b)
     lag = np.empty(k_av)
-    _lag_factors(veh.tau, dt, ballistic, lag)
+    _lag_factors(veh.tau, dt, scheme != 1, lag)
 
     # Ring buffer of error states; row (step % n_buf).  The local law needs only the current
     # state.
@@ -430,7 +396,7 @@ def simulate_kernel(state, veh, ctrl, lim, pert, noise, integ, weights, out):
         kt = np.empty((0, k_av))
     no_noise = np.zeros(max(noise.vehicle.shape[0], 1))
 
-    _spacings(p, veh.length, s)
+    _spacings(p, veh.length, veh.lengths, s)
     o = out.out
     o[OUT_COST] = 0.0
     o[OUT_STATUS] = 0
@@ -440,6 +406,9 @@ def simulate_kernel(state, veh, ctrl, lim, pert, noise, integ, weights, out):
     o[OUT_STEPS] = n_steps
     o[OUT_MIN_SPACING] = s[0]
     o[OUT_MIN_SPEED] = v[0]
+    o[OUT_COST_WINDOW] = 0.0
+    o[OUT_SPREAD_SUM] = 0.0
+    o[OUT_MEAN_SUM] = 0.0
     for i in range(n):
         if s[i] < o[OUT_MIN_SPACING]:
             o[OUT_MIN_SPACING] = s[i]
@@ -447,12 +416,13 @@ def simulate_kernel(state, veh, ctrl, lim, pert, noise, integ, weights, out):
             o[OUT_MIN_SPEED] = v[i]
 
     cost = 0.0
+    cost_window = 0.0
     log_row = 0
     log_count = 0
     for k in range(n_steps + 1):
         integrate = k < n_steps
         row = k % n_buf
-        sum_s2, sum_v2 = _error_state(s, v, veh, xbuf[row])
+        sum_s2, sum_v2, sum_v = _error_state(s, v, veh, xbuf[row])
         if feedback:
             # Row of step k - delay; while k < delay that is step 0, whose row is not
             # overwritten before step delay + 1.
@@ -482,8 +452,12 @@ def simulate_kernel(state, veh, ctrl, lim, pert, noise, integ, weights, out):
 
         if not integrate:
             break
-        cost += _step_cost(sum_s2, sum_v2, own, veh.av_index, dt, weights)
-        _advance(p, v, a, acc, u, veh.av_index, lag, dt, lim.v_max, ballistic)
+        step_cost = _step_cost(sum_s2, sum_v2, own, veh.av_index, dt, weights)
+        cost += step_cost
+        if k >= weights.burn_in:
+            cost_window += step_cost
+            _window(sum_v2, sum_v, n, veh.v_eq, o)
+        _advance(p, v, a, acc, u, veh.av_index, lag, dt, lim.v_max, scheme)
 
         # Checks on the new state (step k + 1); its spacings are reused by the next step.
         bad = _first_nonfinite(p, v, a)
@@ -493,8 +467,10 @@ def simulate_kernel(state, veh, ctrl, lim, pert, noise, integ, weights, out):
             o[OUT_STOP_VEHICLE] = bad
             o[OUT_STEPS] = k + 1
             break
-        collided = _collisions(k + 1, p, v, s, veh.length, not integ.stop_on_collision, out)
+        collided = _collisions(k + 1, p, v, s, veh.length, veh.lengths,
+                               not integ.stop_on_collision, out)
         if collided and integ.stop_on_collision:
             o[OUT_STEPS] = k + 1
             break
     o[OUT_COST] = cost
+    o[OUT_COST_WINDOW] = cost_window

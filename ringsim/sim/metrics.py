@@ -13,7 +13,14 @@ band θ *and* the mean speed is within θ of the equilibrium speed v* (a ring th
 down or stopped is not settled, however small its spread).  The settling time is
 ``t_last - t0``, ``t_last`` the last logged time ``>= t0`` at which the ring is out of its band;
 a ring out of its band at the last logged time has not settled (NaN).  Because it is read from
-the log, the settling time is a multiple of the log interval and is reported rounded to it.
+the log, the settling time is a multiple of the log interval and is reported rounded to it.  Under noise (persistent disturbances) the
+ring never settles into a band for good, so the settling time does not apply: it is NaN with
+``settling_applicable`` false.
+
+**Persistent disturbances.**  Over the window of integrated steps from ``metrics.burn_in``
+on, the kernel accumulates the LQ cost, the standard deviation of the speeds over the
+vehicles and their mean: ``lq_cost_rate`` is the window's cost divided by its duration,
+``speed_std`` and ``mean_speed`` are the time averages.
 """
 
 import numpy as np
@@ -21,9 +28,9 @@ import numpy as np
 from .. import validate
 from ..errors import ParameterError, SimulationError
 from ..presets import SETTLING_BAND
-from .codes import (OUT_COST, OUT_MIN_SPACING, OUT_MIN_SPEED, OUT_SIZE, OUT_STATUS,
-                    OUT_STOP_STEP, OUT_STOP_VEHICLE, STATUS_COLLISION, STATUS_NONFINITE,
-                    STATUS_OK)
+from .codes import (OUT_COST, OUT_COST_WINDOW, OUT_MEAN_SUM, OUT_MIN_SPACING, OUT_MIN_SPEED,
+                    OUT_SIZE, OUT_SPREAD_SUM, OUT_STATUS, OUT_STEPS, OUT_STOP_STEP,
+                    OUT_STOP_VEHICLE, STATUS_COLLISION, STATUS_NONFINITE, STATUS_OK)
 
 __all__ = ["DEFAULT_BAND", "speed_spread", "settling_time", "lq_cost", "summarise",
            "round_to_resolution"]
@@ -170,7 +177,8 @@ def lq_cost(time, spacing_error, velocity_error, av_accel, gamma):
     return float(np.sum(np.diff(t) * per_sample[:-1]))
 
 
-def summarise(time, velocity, out, eb_steps, t0, band=DEFAULT_BAND, v_eq=None):
+def summarise(time, velocity, out, eb_steps, t0, band=DEFAULT_BAND, v_eq=None, dt=None,
+              burn_in=0, noise=False):
     """Scalar summary of one kernel run.
 
     Parameters
@@ -179,7 +187,7 @@ def summarise(time, velocity, out, eb_steps, t0, band=DEFAULT_BAND, v_eq=None):
         Logged times [s].
     velocity : array_like, (T, n)
         Logged speeds [m/s]; rows after an early stop are NaN.
-    out : array_like, (8,)
+    out : array_like, (11,)
         The kernel's ``out`` vector (entries named in :mod:`ringsim.sim.codes`).
     eb_steps : array_like, (n,)
         The kernel's per-vehicle emergency-braking step counts.
@@ -189,14 +197,21 @@ def summarise(time, velocity, out, eb_steps, t0, band=DEFAULT_BAND, v_eq=None):
         Speed band [m/s] of the settling time.
     v_eq : float, optional
         Equilibrium speed [m/s] (the settled rule's mean-speed condition).
+    dt : float, optional
+        Time step [s] (the window metrics need it; NaN without).
+    burn_in : int
+        First step of the window of the persistent-disturbance metrics.
+    noise : bool
+        The run had acceleration noise: the settling time does not apply.
 
     Returns
     -------
     dict
-        ``settling_time`` [s] (NaN if not settled), ``settled`` (bool), ``lq_cost``,
-        ``min_spacing`` [m], ``min_speed`` [m/s], ``final_mean_speed`` [m/s] (mean speed of
-        the last logged state), ``emergency_braking_steps`` (total over the vehicles, int),
-        ``collided`` (bool).
+        ``settling_time`` [s] (NaN if not settled or not applicable), ``settled`` (bool),
+        ``settling_applicable`` (bool), ``lq_cost``, ``lq_cost_rate`` [1/s], ``speed_std``
+        [m/s], ``mean_speed`` [m/s], ``min_spacing`` [m], ``min_speed`` [m/s],
+        ``final_mean_speed`` [m/s] (mean speed of the last logged state),
+        ``emergency_braking_steps`` (total over the vehicles, int), ``collided`` (bool).
 
     Raises
     ------
@@ -221,13 +236,23 @@ def summarise(time, velocity, out, eb_steps, t0, band=DEFAULT_BAND, v_eq=None):
     v = np.asarray(velocity, dtype=float)
     if t0 is None:
         t0 = t[0]
-    settling, settled = settling_time(t, v, t0, band, v_eq)
+    if noise:
+        settling, settled = float("nan"), False
+    else:
+        settling, settled = settling_time(t, v, t0, band, v_eq)
     finite_rows = np.flatnonzero(np.all(np.isfinite(v), axis=1))
     final_mean = float(v[finite_rows[-1]].mean()) if finite_rows.size else float("nan")
+    window = int(o[OUT_STEPS]) - int(burn_in)
+    nan = float("nan")
     return {
         "settling_time": settling,
         "settled": settled,
+        "settling_applicable": not noise,
         "lq_cost": float(o[OUT_COST]),
+        "lq_cost_rate": float(o[OUT_COST_WINDOW]) / (window * dt) if window > 0 and dt
+        else nan,
+        "speed_std": float(o[OUT_SPREAD_SUM]) / window if window > 0 else nan,
+        "mean_speed": float(o[OUT_MEAN_SUM]) / window if window > 0 else nan,
         "min_spacing": float(o[OUT_MIN_SPACING]),
         "min_speed": float(o[OUT_MIN_SPEED]),
         "final_mean_speed": final_mean,

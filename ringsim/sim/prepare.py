@@ -13,9 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ParameterError, ScenarioError
 from ..model.carfollow import hdv_model
 from ..model.equilibrium import equilibrium_positions
+from ..model.population import initial_deviations, noise_samples
+from ..config.fields import steps
 from .codes import MODEL_CODES, OUT_SIZE, SCHEME_CODES
 from .controller import controller_inputs
 from .scenario import Scenario
@@ -63,7 +65,7 @@ class Prepared:
 
 def _vehicles(scenario, human):
     """``(Vehicles, hdv_params, tau)``: the vehicle group and what the run reports."""
-    from ._kernel import Vehicles
+    from .groups import Vehicles
 
     n, k, is_av = scenario.n, scenario.k, scenario.is_av
     pop, eq = scenario.population, scenario.equilibrium
@@ -78,14 +80,15 @@ def _vehicles(scenario, human):
     # Human-driven AVs stay in av_index with role 0 (HDV law, zero local gains, no lag), so the
     # kernel still adds their accelerations to the u-term of the LQ cost.
     role = (is_av & (not human)).astype(np.int8)
-    veh = Vehicles(length=float(eq.length), model=MODEL_CODES[scenario.hdv.model],
+    veh = Vehicles(length=float(eq.length), lengths=np.array(eq.lengths, dtype=float),
+                   model=MODEL_CODES[scenario.hdv.model],
                    hdv_par=table, role=role, av_index=av_index, tau=tau,
                    s_eq=np.array(eq.s_eq, dtype=float), v_eq=float(eq.v_eq))
     return veh, params, tau
 
 
 def _perturbations(scenario):
-    from ._kernel import Perturbations
+    from .groups import Perturbations
 
     windows = scenario.perturbation_steps()
     return Perturbations(
@@ -96,9 +99,39 @@ def _perturbations(scenario):
 
 
 def _noise(scenario):
-    from ._kernel import Noise
+    """Noise group: the disturbed vehicles and their samples ``σ/√dt · N(0, 1)`` per step."""
+    from .groups import Noise
 
-    return Noise(vehicle=np.zeros(0, dtype=np.int64), w=np.zeros((0, 0)))
+    ids = scenario.noisy
+    if not ids:
+        return Noise(vehicle=np.zeros(0, dtype=np.int64), w=np.zeros((0, 0)))
+    noise, it = scenario.noise, scenario.integrator
+    w = noise_samples(ids, it.n_steps, noise.seed)
+    w *= noise.sigma / np.sqrt(it.dt)
+    return Noise(vehicle=np.array(ids, dtype=np.int64) - 1, w=w)
+
+
+def initial_state(scenario):
+    """Positions, speeds and actuator states the run starts from (spec §7).
+
+    The equilibrium, or with ``[initial]`` the equilibrium moved by the drawn deviations
+    (spacings still summing to the ring length).  A deviation that closes a gap is a
+    :class:`ScenarioError` naming ``initial.spacing_spread``.
+    """
+    from .groups import State
+
+    eq, n = scenario.equilibrium, scenario.n
+    s, v = eq.s_eq, np.full(n, eq.v_eq)
+    init = scenario.initial
+    if init.on:
+        ds, dv = initial_deviations(n, init.spacing_spread, init.speed_spread, init.seed)
+        s, v = s + ds, np.clip(v + dv, 0.0, scenario.limits.v_max)
+        if not (s > 0).all():
+            raise ScenarioError(f"initial.spacing_spread = {init.spacing_spread:.6g} m closes "
+                                f"a gap (smallest equilibrium gap {eq.s_eq.min():.6g} m)")
+    lengths = None if not eq.lengths.any() else eq.lengths
+    return State(position=equilibrium_positions(s, lengths), velocity=v,
+                 acceleration=np.zeros(n))
 
 
 def prepare(scenario, gains=None):
@@ -114,14 +147,13 @@ def prepare(scenario, gains=None):
     -------
     Prepared
     """
-    from ._kernel import Controller, Integrator, Limits, Outputs, State, Weights
+    from .groups import Controller, Integrator, Limits, Outputs, Weights
 
     if not isinstance(scenario, Scenario):
         raise ParameterError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     n, k, av, lim, it = scenario.n, scenario.k, scenario.av, scenario.limits, \
         scenario.integrator
     human = av.controller == "human"
-    eq = scenario.equilibrium
     ci = controller_inputs(scenario, gains)
     veh, params, tau = _vehicles(scenario, human)
 
@@ -132,8 +164,7 @@ def prepare(scenario, gains=None):
                   events=np.zeros((MAX_EVENTS, 3), dtype=np.int64), out=np.zeros(OUT_SIZE))
     gs, gv, gu = av.gamma
     groups = {
-        "state": State(position=equilibrium_positions(eq.s_eq), velocity=np.full(n, eq.v_eq),
-                       acceleration=np.zeros(n)),
+        "state": initial_state(scenario),
         "veh": veh,
         "ctrl": Controller(kind=ci.kind, K=ci.K, acc_gain=ci.acc_gain,
                            delay_steps=scenario.delay_steps),
@@ -144,7 +175,8 @@ def prepare(scenario, gains=None):
         "noise": _noise(scenario),
         "integ": Integrator(dt=it.dt, n_steps=it.n_steps, scheme=SCHEME_CODES[it.scheme],
                             log_every=it.log_every, stop_on_collision=it.stop_on_collision),
-        "weights": Weights(gamma_s=gs, gamma_v=gv, gamma_u=gu),
+        "weights": Weights(gamma_s=gs, gamma_v=gv, gamma_u=gu,
+                           burn_in=steps("metrics.burn_in", scenario.metrics.burn_in, it.dt)),
         "out": out,
     }
     return Prepared(groups=groups, scenario=scenario, human=human, hdv_params=params, tau=tau)

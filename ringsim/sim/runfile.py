@@ -7,8 +7,11 @@ non-scalar dataset carries HDF5's fletcher32 checksum, so damage is detected on 
       format = "ringsim-run", format_version = 2, software = "ringsim", software_version,
       created (UTC ISO 8601), scenario (the full scenario as TOML text, see
       ringsim.sim.scenariofile.scenario_to_toml), seed (of every random draw), n, avs (AV
-      ids), formation ("uniform" | "platoon" | "abnormal" | "none"), controller, status
-      ("ok" | "collided"), message, v_eq [m/s], length [m]
+      ids), formation ("uniform" | "platoon" | "abnormal" | "none"), formation_method
+      (how the ids were chosen: "ids", "uniform", "platoon", "random", or the search
+      "exhaustive" | "greedy"), formation_J (J2 of a searched formation, NaN otherwise),
+      controller, status ("ok" | "collided"), message, v_eq [m/s], length [m], seeds (JSON:
+      the seed of every random stream)
     time          (time)            [s]      dimension scale: logged times
     vehicle       (vehicle)         [1]      dimension scale: vehicle ids 1..n
     av            (av)              [1]      dimension scale: AV ids (rows of K, columns of
@@ -16,10 +19,12 @@ non-scalar dataset carries HDF5's fletcher32 checksum, so damage is detected on 
     position      (time, vehicle)   [m]      unwrapped, decreasing along the ring
     velocity      (time, vehicle)   [m/s]
     acceleration  (time, vehicle)   [m/s^2]  applied acceleration
-    spacing       (time, vehicle)   [m]      gap to the leader (vehicle i follows i - 1)
+    spacing       (time, vehicle)   [m]      gap to the leader's rear bumper (vehicle i follows
+                                             i - 1; positions are fronts)
     command       (time, av)        [m/s^2]  AV command u (NaN for controller "human")
     is_av         (vehicle)         [1]      int8, 1 for AVs
-    s_eq          (vehicle)         [m]      equilibrium spacing
+    s_eq          (vehicle)         [m]      equilibrium gap
+    vehicle_length (vehicle)        [m]      length of each vehicle (0: point masses)
     hdv_<param>   (vehicle)         [model units]  drawn car-following parameter per vehicle
                                              (hdv_alpha, hdv_beta, ...; NaN at controlled
                                              AVs)
@@ -35,15 +40,18 @@ non-scalar dataset carries HDF5's fletcher32 checksum, so damage is detected on 
     event_time    (event)           [s]
     event_vehicle (event)           [1]      vehicle id
     event_kind    (event)           [1]      int8; flag_meanings "emergency_braking collision"
-    /metrics/                       scalar datasets: settling_time [s] (NaN: not settled),
-                                    settled [1], lq_cost [1], min_spacing [m], min_speed [m/s],
+    /metrics/                       scalar datasets: settling_time [s] (NaN: not settled or
+                                    not applicable), settled [1], settling_applicable [1],
+                                    lq_cost [1], lq_cost_rate [1/s], speed_std [m/s],
+                                    mean_speed [m/s], min_spacing [m], min_speed [m/s],
                                     final_mean_speed [m/s], emergency_braking_steps [1],
                                     collided [1], events [1], steps [1], settling_band [m/s],
-                                    settling_start [s]
+                                    settling_start [s], burn_in [s]
 
 Rows of a run stopped by a collision are NaN after the stop.  ``xarray.open_dataset(path,
 engine="h5netcdf")`` gives the root datasets with ``time`` and ``vehicle`` coordinates.
-Files of format version 1 (ringsim 0.1) are read too (``final_mean_speed`` is NaN there).
+Files of format version 1 (ringsim 0.1) are read too (the metrics new in version 2 are NaN,
+or true for ``settling_applicable``, and the lengths zero).
 
 Reading checks the file against this layout — attribute types, dataset types and shapes
 (consistent with the stored scenario), event kinds — and names what is wrong in a
@@ -52,6 +60,7 @@ Reading checks the file against this layout — attribute types, dataset types a
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -69,12 +78,15 @@ __all__ = ["write_run", "read_run", "run_metrics", "run_info", "FORMAT", "FORMAT
 FORMAT = "ringsim-run"
 FORMAT_VERSION = 2
 
-_METRIC_UNITS = {"settling_time": "s", "settled": "1", "lq_cost": "1", "min_spacing": "m",
-                 "min_speed": "m/s", "final_mean_speed": "m/s", "emergency_braking_steps": "1",
-                 "collided": "1", "events": "1", "steps": "1"}
-_BOOL_METRICS = ("settled", "collided")
+_METRIC_UNITS = {"settling_time": "s", "settled": "1", "settling_applicable": "1",
+                 "lq_cost": "1", "lq_cost_rate": "1/s", "speed_std": "m/s", "mean_speed": "m/s",
+                 "min_spacing": "m", "min_speed": "m/s", "final_mean_speed": "m/s",
+                 "emergency_braking_steps": "1", "collided": "1", "events": "1", "steps": "1"}
+_BOOL_METRICS = ("settled", "collided", "settling_applicable")
 _INT_METRICS = ("emergency_braking_steps", "events", "steps")
-_NEW_IN_2 = ("final_mean_speed",)
+_NEW_IN_2 = {"final_mean_speed": float("nan"), "settling_applicable": True,
+             "lq_cost_rate": float("nan"), "speed_std": float("nan"),
+             "mean_speed": float("nan")}
 _ACC_TERMS = (("acc_gain_spacing", "1/s^2"), ("acc_gain_speed", "1/s"),
               ("acc_gain_leader_speed", "1/s"))
 _TRAJECTORIES = (("position", "m", "unwrapped position, decreasing along the ring"),
@@ -110,9 +122,11 @@ def write_run(path, run, force=False):
     s, eq = run.scenario, run.equilibrium
     avs = np.asarray(run.avs, dtype=np.int64)
     with atomic_h5(path, force=force) as f:
+        formation = s.formation
         write_root_attrs(f, FORMAT, FORMAT_VERSION, scenario=scenario_to_toml(s),
-                         seed=run.seeds["hdv"], n=run.n, avs=avs,
+                         seed=run.seeds["hdv"], seeds=json.dumps(run.seeds), n=run.n, avs=avs,
                          formation=_formation_kind(run.n, run.avs),
+                         formation_method=formation["method"], formation_J=formation["J"],
                          controller=s.av.controller, status=run.status, message=run.message,
                          v_eq=eq.v_eq, length=eq.length)
         add_dataset(f, "time", run.time, "s", description="logged time")
@@ -128,7 +142,9 @@ def write_run(path, run, force=False):
         add_dataset(f, "is_av", run.is_av.astype(np.int8), "1", dims=("vehicle",),
                     description="1 for AVs, 0 for HDVs")
         add_dataset(f, "s_eq", eq.s_eq, "m", dims=("vehicle",),
-                    description="equilibrium spacing")
+                    description="equilibrium gap")
+        add_dataset(f, "vehicle_length", eq.lengths, "m", dims=("vehicle",),
+                    description="vehicle length (0: point masses)")
         for name, values in run.hdv_params.items():
             add_dataset(f, f"hdv_{name}", values, HDV_UNITS[name], dims=("vehicle",),
                         description=f"car-following parameter {name} ({s.hdv.model})")
@@ -166,6 +182,7 @@ def write_run(path, run, force=False):
             add_dataset(g, name, value, units)
         add_dataset(g, "settling_band", s.metrics.settling_band, "m/s")
         add_dataset(g, "settling_start", s.settling_start, "s")
+        add_dataset(g, "burn_in", s.metrics.burn_in, "s")
 
 
 def _open(path):
@@ -203,7 +220,7 @@ def _metrics(f, where, version):
     group, out = f["metrics"], {}
     for name in _METRIC_UNITS:
         if version < 2 and name in _NEW_IN_2:
-            out[name] = float("nan")
+            out[name] = _NEW_IN_2[name]
             continue
         value = _scalar(group, name, where)
         if name in _BOOL_METRICS:
@@ -244,7 +261,7 @@ def read_run(path):
         Not a run file, or a dataset or attribute that does not fit the layout (named).
     """
     from ..model.equilibrium import Equilibrium
-    from .simulation import RUN_STATUSES, Event, Run
+    from .simulation import RUN_STATUSES, Event, Run, seeds_of
 
     where = f"run file {path}"
     with _open(path) as f:
@@ -257,6 +274,8 @@ def read_run(path):
         command = read_array(f, "command", "f", (T, k), where)
         is_av = read_array(f, "is_av", "iub", (n,), where).astype(bool)
         s_eq = read_array(f, "s_eq", "f", (n,), where)
+        lengths = (read_array(f, "vehicle_length", "f", (n,), where) if version >= 2
+                   else np.zeros(n))
         params = {name: read_array(f, f"hdv_{name}", "f", (n,), where)
                   for name, _ in scenario.hdv.params}
         tau = read_array(f, "tau", "f", (k,), where)
@@ -278,6 +297,9 @@ def read_run(path):
         v_eq = read_attr(f, "v_eq", "float", where)
         length = read_attr(f, "length", "float", where)
         seed = read_attr(f, "seed", "int", where)
+        if seed != scenario.hdv.seed:
+            raise ResultFileError(f"{where}: attribute 'seed' = {seed} disagrees with the "
+                                  f"stored scenario (hdv.seed = {scenario.hdv.seed})")
         status = read_attr(f, "status", "str", where, default="collided"
                            if metrics["collided"] else "ok")
         if status not in RUN_STATUSES:
@@ -290,8 +312,9 @@ def read_run(path):
                    for s, t, i, c in zip(steps, etime, evehicle, ekind))
     return Run(scenario=scenario, time=time, command=command, is_av=is_av, hdv_params=params,
                tau=tau, K=K, acc_gain=acc,
-               equilibrium=Equilibrium(v_eq=v_eq, s_eq=s_eq, length=length), events=events,
-               emergency_braking_steps=eb, metrics=metrics, seeds={"hdv": seed},
+               equilibrium=Equilibrium(v_eq=v_eq, s_eq=s_eq, length=length, lengths=lengths),
+               events=events, emergency_braking_steps=eb, metrics=metrics,
+               seeds=seeds_of(scenario),
                status=status, message=message.strip(), **traj)
 
 

@@ -28,13 +28,14 @@ from ..config.fields import steps
 from ..config.overrides import apply_overrides
 from ..config.toml import check_depth
 from ..errors import FormationError, ScenarioError
-from .sections import (CONTROLLERS, FORMATIONS, SCHEMES, SECTION_CLASSES, AvConfig, HdvConfig,
-                       IntegratorConfig, LimitsConfig, MetricsConfig, PerturbationConfig,
-                       RingConfig, check_keys)
+from .sections import (CONTROLLERS, FORMATIONS, SCHEMES, SEARCHED, SECTION_CLASSES, AvConfig,
+                       HdvConfig, InitialConfig, IntegratorConfig, LimitsConfig, MetricsConfig,
+                       NoiseConfig, PerturbationConfig, RingConfig, check_keys)
 
 __all__ = ["Scenario", "scenario_from_dict", "scenario_to_dict", "SECTIONS", "TOP_KEYS",
            "RingConfig", "HdvConfig", "AvConfig", "LimitsConfig",
-           "PerturbationConfig", "IntegratorConfig", "MetricsConfig", "CONTROLLERS",
+           "PerturbationConfig", "IntegratorConfig", "MetricsConfig", "NoiseConfig",
+           "InitialConfig", "CONTROLLERS",
            "FORMATIONS", "SCHEMES", "MAX_ALLOCATION", "SECTION_CLASSES", "check_keys"]
 
 #: Largest memory [bytes] one run may preallocate for its logs, delay buffer and noise.
@@ -50,8 +51,14 @@ def _population(n, hdv, tau, tau_spread):
     return draw_population(n, hdv.params, hdv.spread, tau, tau_spread, hdv.seed)
 
 
+def _lengths(n, avs, hdv_length, av_length):
+    lengths = np.full(n, float(hdv_length))
+    lengths[np.asarray(avs, dtype=int) - 1] = av_length
+    return lengths
+
+
 @lru_cache(maxsize=128)
-def _equilibrium(n, hdv, tau, tau_spread, avs, spacing, v_eq, length, v_max):
+def _equilibrium(n, hdv, tau, tau_spread, avs, spacing, v_eq, length, v_max, av_length):
     from ..model.carfollow import hdv_model
     from ..model.equilibrium import solve_equilibrium
 
@@ -59,8 +66,22 @@ def _equilibrium(n, hdv, tau, tau_spread, avs, spacing, v_eq, length, v_max):
     is_av = np.zeros(n, dtype=bool)
     is_av[np.asarray(avs, dtype=int) - 1] = True
     drivers = hdv_model(hdv.model, **pop.hdv)
+    lengths = None if hdv.length == av_length == 0 else _lengths(n, avs, hdv.length,
+                                                                 av_length)
     return solve_equilibrium(drivers, hdv.nominal_model(), is_av, spacing, v_eq=v_eq,
-                             length=length, v_limit=v_max)
+                             length=length, v_limit=v_max, lengths=lengths)
+
+
+def _nominal_speed(n, hdv, length, v_max, av_length, k):
+    """v* of the nominal homogeneous ring of ``length`` (the linearisation point of a formation
+    search when the ring length, not v*, is given)."""
+    from ..model.equilibrium import solve_equilibrium
+
+    nominal = hdv.nominal_model()
+    lengths = np.full(n, hdv.length)
+    lengths[:k] = av_length
+    return solve_equilibrium(nominal, nominal, np.zeros(n, dtype=bool), v_eq=None,
+                             length=length, v_limit=v_max, lengths=lengths).v_eq
 
 
 # -- the scenario ----------------------------------------------------------------------------
@@ -71,15 +92,17 @@ class Scenario:
 
     Parameters
     ----------
-    ring, hdv, av, limits, integrator, metrics : section dataclasses
+    ring, hdv, av, limits, integrator, metrics, noise, initial : section dataclasses
     perturbations : tuple of PerturbationConfig
     description : str
 
     Notes
     -----
-    Derived quantities (:attr:`avs`, :attr:`population`, :attr:`equilibrium`) are computed on
-    first use and kept.  A ``ring.length`` that no equilibrium speed fits is reported when the
-    equilibrium is first needed (:meth:`check` asks for it at once).
+    Derived quantities (:attr:`avs`, :attr:`formation`, :attr:`population`,
+    :attr:`equilibrium`) are computed on first use and kept.  A ``ring.length`` that no
+    equilibrium speed fits is reported when the equilibrium is first needed (:meth:`check`
+    asks for it at once); the ``"optimal"`` and ``"worst"`` formations are searched when the
+    AV ids are first needed.
     """
 
     ring: RingConfig = field(default_factory=RingConfig)
@@ -89,6 +112,8 @@ class Scenario:
     perturbations: tuple = ()
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    initial: InitialConfig = field(default_factory=InitialConfig)
     description: str = ""
 
     def __post_init__(self):
@@ -99,12 +124,24 @@ class Scenario:
             raise ScenarioError(f"description must be a string, got "
                                 f"{validate.type_name(self.description)}")
         object.__setattr__(self, "perturbations", tuple(self.perturbations))
-        n, it = self.ring.vehicles, self.integrator
+        it = self.integrator
         k = self._count()
         if k == 0 and self.av.controller in ("h2", "file"):
             raise ScenarioError(f"av.controller = {self.av.controller!r} needs at least one "
                                 f"AV; use controller = \"human\" for an all-human ring")
+        if self.av.formation in SEARCHED and self.av.controller != "h2":
+            raise ScenarioError(f"av.formation = {self.av.formation!r} is searched with the "
+                                f"H2 design; it needs av.controller = \"h2\"")
         delay = steps("av.delay", self.av.delay, it.dt)
+        self._check_perturbations()
+        if self.metrics.burn_in >= it.horizon:
+            raise ScenarioError(f"metrics.burn_in = {self.metrics.burn_in:.6g} s must be "
+                                f"before integrator.horizon = {it.horizon:.6g} s")
+        self._check_speeds()
+        self._check_memory(k, delay)
+
+    def _check_perturbations(self):
+        n, it = self.ring.vehicles, self.integrator
         last_log = (it.n_log - 1) * it.log_every * it.dt
         for j, pert in enumerate(self.perturbations, start=1):
             key = f"perturbation.{j}"
@@ -117,25 +154,40 @@ class Scenario:
                 raise ScenarioError(f"{key}.start = {pert.start:.6g} s is not before "
                                     f"integrator.horizon = {it.horizon:.6g} s (last logged "
                                     f"time {last_log:.6g} s)")
-        self._check_speeds()
-        self._check_memory(k, delay)
+        if isinstance(self.noise.vehicles, tuple):
+            for j, vid in enumerate(self.noise.vehicles):
+                if not 1 <= vid <= n:
+                    raise ScenarioError(f"noise.vehicles[{j}] = {vid} is out of range; "
+                                        f"vehicle ids are 1..{n}")
 
     def _count(self):
-        """Number of AVs; resolves (and so validates) explicit and built formations."""
+        """Number of AVs; resolves (and so validates) the formations that need no search."""
+        av, n = self.av, self.ring.vehicles
+        if av.formation in SEARCHED:
+            if av.count > n:
+                raise ScenarioError(f"av.count = {av.count} exceeds ring.vehicles = {n}")
+            return av.count
         return len(self.avs)
 
     def _check_memory(self, k, delay):
-        """Refuse a scenario whose preallocated logs or delay buffer would not fit in memory."""
+        """Refuse a scenario whose preallocated logs, delay buffer or noise would not fit."""
         n, it = self.ring.vehicles, self.integrator
         log_bytes = 8 * it.n_log * (4 * n + k)  # position, velocity, acceleration, spacing, u
         delay_bytes = 8 * (delay + 1) * 2 * n
-        total = log_bytes + delay_bytes
+        noise_bytes = 8 * it.n_steps * self._noisy_count(k) if self.noise.on else 0
+        total = log_bytes + delay_bytes + noise_bytes
         if total > MAX_ALLOCATION:
+            noise = f", noise of {it.n_steps:.3g} steps" if noise_bytes else ""
             raise ScenarioError(
                 f"the run would allocate {total / 2 ** 30:.3g} GiB (logs of {it.n_log:.3g} "
-                f"rows × {n} vehicles, delay buffer of {delay + 1:.3g} states); the limit is "
-                f"{MAX_ALLOCATION / 2 ** 30:g} GiB: raise integrator.log_interval, shorten "
-                f"integrator.horizon or reduce ring.vehicles")
+                f"rows × {n} vehicles, delay buffer of {delay + 1:.3g} states{noise}); the "
+                f"limit is {MAX_ALLOCATION / 2 ** 30:g} GiB: raise integrator.log_interval, "
+                f"shorten integrator.horizon or av.delay, or reduce ring.vehicles")
+
+    def _noisy_count(self, k):
+        v = self.noise.vehicles
+        return len(v) if isinstance(v, tuple) else {"all": self.ring.vehicles, "av": k,
+                                                    "hdv": self.ring.vehicles - k}[v]
 
     def _check_speeds(self):
         lo, _ = self.hdv.bounds()
@@ -157,23 +209,48 @@ class Scenario:
         return self.ring.vehicles
 
     @cached_property
-    def avs(self):
-        """AV ids (sorted tuple, 1-based)."""
-        from ..model.formation import platoon, uniform, validate_ids
+    def formation(self):
+        """How the AV ids were chosen: ``{"avs", "kind", "method", "J"}`` (``J`` [s³/m²] of a
+        searched formation, NaN otherwise; ``method``: "ids", "uniform", "platoon",
+        "random", or the search "exhaustive" / "greedy")."""
+        from ..model.formation import platoon, random_formation, uniform, validate_ids
 
         n, av = self.ring.vehicles, self.av
         try:
             if av.ids is not None:
-                return validate_ids(n, av.ids)
+                return {"avs": validate_ids(n, av.ids), "kind": "ids", "method": "ids",
+                        "J": float("nan")}
             if av.count > n:
                 raise ScenarioError(f"av.count = {av.count} exceeds ring.vehicles = {n}")
-            if av.start > n:
-                raise ScenarioError(f"av.start = {av.start} is out of range; vehicle ids are "
-                                    f"1..{n}")
-            make = platoon if av.formation == "platoon" else uniform
-            return make(n, av.count, av.start).avs
+            if av.formation in SEARCHED:
+                return self._searched()
+            if av.formation == "random":
+                ids = random_formation(n, av.count, av.formation_seed).avs
+            else:
+                if av.start > n:
+                    raise ScenarioError(f"av.start = {av.start} is out of range; vehicle ids "
+                                        f"are 1..{n}")
+                make = platoon if av.formation == "platoon" else uniform
+                ids = make(n, av.count, av.start).avs
         except FormationError as exc:
             raise ScenarioError(f"av.ids: {exc}") from None
+        return {"avs": ids, "kind": av.formation, "method": av.formation, "J": float("nan")}
+
+    def _searched(self):
+        from ..design.ring import MixedRing
+        from ..design.search import searched_formation
+
+        av, n = self.av, self.ring.vehicles
+        v_eq = self.ring.v_eq if self.ring.v_eq is not None else _nominal_speed(
+            n, self.hdv, self.ring.length, self.limits.v_max, av.length, av.count)
+        ring = MixedRing.from_hdv(n, (), self.hdv.nominal_model(), v_eq=v_eq)
+        found = searched_formation(ring, av.count, av.gamma, av.formation, av.formation_search)
+        return {"avs": found.avs, "kind": av.formation, "method": found.method, "J": found.J}
+
+    @property
+    def avs(self):
+        """AV ids (sorted tuple, 1-based)."""
+        return self.formation["avs"]
 
     @property
     def k(self):
@@ -197,7 +274,24 @@ class Scenario:
         """The equilibrium the ring starts in (:class:`~ringsim.model.Equilibrium`)."""
         return _equilibrium(self.n, self.hdv, self.av.tau, self.av.tau_spread, self.avs,
                             self.av.spacing, self.ring.v_eq, self.ring.length,
-                            self.limits.v_max)
+                            self.limits.v_max, self.av.length)
+
+    @property
+    def lengths(self):
+        """Vehicle lengths [m], shape (n,)."""
+        return _lengths(self.n, self.avs, self.hdv.length, self.av.length)
+
+    @property
+    def noisy(self):
+        """Ids of the vehicles the noise disturbs (empty when the noise is off)."""
+        if not self.noise.on:
+            return ()
+        v = self.noise.vehicles
+        if isinstance(v, tuple):
+            return tuple(sorted(v))
+        avs = set(self.avs)
+        return tuple(i for i in range(1, self.n + 1)
+                     if v == "all" or (i in avs) == (v == "av"))
 
     def check(self):
         """Validate what needs the physics too (the equilibrium of a given ring length)."""
@@ -231,10 +325,12 @@ class Scenario:
 
 # -- documents <-> scenarios -----------------------------------------------------------------
 
-SECTIONS = ("ring", "hdv", "av", "limits", "perturbation", "integrator", "metrics")
+SECTIONS = ("ring", "hdv", "av", "limits", "perturbation", "integrator", "metrics", "noise",
+            "initial")
 TOP_KEYS = ("description",) + SECTIONS
 _TABLES = (("ring", RingConfig), ("limits", LimitsConfig), ("integrator", IntegratorConfig),
-           ("metrics", MetricsConfig), ("av", AvConfig))
+           ("metrics", MetricsConfig), ("av", AvConfig), ("noise", NoiseConfig),
+           ("initial", InitialConfig))
 
 
 def _field_names(cls):
@@ -275,13 +371,14 @@ def scenario_from_dict(d):
             validate.choice("hdv.model", model, ("ovm", "idm"), ScenarioError)
         from ..presets import HDV_NOMINAL
 
-        check_keys("hdv", table, ["model", "seed", "spread", *HDV_NOMINAL[model]])
+        check_keys("hdv", table, ["model", "seed", "spread", "length", *HDV_NOMINAL[model]])
         seed = table.pop("seed", 0)
+        length = table.pop("length", 0.0)
         spread = table.pop("spread", None)
         if spread is not None:
             spread = tuple(_table("hdv.spread", spread).items())
         kw["hdv"] = HdvConfig(model=model, params=tuple(table.items()), spread=spread,
-                              seed=seed)
+                              seed=seed, length=length)
     if "perturbation" in d:
         perts = d["perturbation"]
         if isinstance(perts, dict):
@@ -307,15 +404,18 @@ def scenario_to_dict(s):
         return {f: getattr(obj, f) for f in _field_names(type(obj))
                 if getattr(obj, f) is not None}
 
-    hdv = {"model": s.hdv.model, **s.hdv.nominal, "seed": s.hdv.seed,
+    hdv = {"model": s.hdv.model, **s.hdv.nominal, "seed": s.hdv.seed, "length": s.hdv.length,
            "spread": s.hdv.half_widths}
     av = section(s.av)
     for key in ("ids", "gamma"):
         if key in av:
             av[key] = list(av[key])
+    noise = section(s.noise)
+    if isinstance(noise["vehicles"], tuple):
+        noise["vehicles"] = list(noise["vehicles"])
     d = {"description": s.description, "ring": section(s.ring), "hdv": hdv, "av": av,
          "limits": section(s.limits), "integrator": section(s.integrator),
-         "metrics": section(s.metrics)}
+         "metrics": section(s.metrics), "noise": noise, "initial": section(s.initial)}
     if s.perturbations:
         d["perturbation"] = [section(p) for p in s.perturbations]
     return d

@@ -14,15 +14,21 @@ from functools import lru_cache
 
 from .. import presets, validate
 from ..config.fields import Section, convert, flag, integer, num, steps, word
+from ..design.search import SEARCH_METHODS
 from ..errors import ParameterError, ScenarioError
 
 __all__ = ["RingConfig", "HdvConfig", "AvConfig", "LimitsConfig", "PerturbationConfig",
-           "IntegratorConfig", "MetricsConfig", "SECTION_CLASSES", "CONTROLLERS",
-           "FORMATIONS", "SCHEMES", "check_keys"]
+           "IntegratorConfig", "MetricsConfig", "NoiseConfig", "InitialConfig",
+           "SECTION_CLASSES", "CONTROLLERS", "FORMATIONS", "SEARCHED", "SCHEMES",
+           "NOISE_GROUPS", "check_keys"]
 
 CONTROLLERS = ("h2", "acc", "human", "file")
-FORMATIONS = ("uniform", "platoon")
-SCHEMES = ("ballistic", "euler")
+#: Formations by kind: built ones, the ones the design half's search finds, a seeded draw.
+FORMATIONS = ("uniform", "platoon", "optimal", "worst", "random")
+SEARCHED = ("optimal", "worst")
+
+SCHEMES = ("ballistic", "semi-implicit", "euler")
+NOISE_GROUPS = ("all", "hdv", "av")
 _AV, _LIM, _PERT, _INT = presets.AV_DEFAULTS, presets.LIMITS, presets.PERTURBATION, \
     presets.INTEGRATOR
 
@@ -69,12 +75,16 @@ class HdvConfig:
         Uniform half-width per parameter (same order and units); None: the model default.
     seed : int
         Seed of :func:`numpy.random.default_rng` for the drawn drivers and lags.
+    length : float
+        Vehicle length [m] (0: point masses); the spacing a driver sees is the gap to its
+        leader's rear bumper.
     """
 
     model: str = "ovm"
     params: tuple = ()
     spread: tuple | None = None
     seed: int = 0
+    length: float = 0.0
 
     def __post_init__(self):
         model = convert("hdv.model", self.model,
@@ -94,6 +104,7 @@ class HdvConfig:
         object.__setattr__(self, "spread", spread)
         seed = validate.integer("hdv.seed", self.seed, 0, 2 ** 63 - 1, ScenarioError)
         object.__setattr__(self, "seed", seed)
+        object.__setattr__(self, "length", _length("hdv.length", self.length))
         for (k, p), (_, h) in zip(params, spread):
             if not p - h > 0:
                 raise ScenarioError(f"hdv.spread.{k} = {h:.6g} reaches hdv.{k} = {p:.6g}: the "
@@ -132,6 +143,14 @@ class HdvConfig:
         return "v_max" if self.model == "ovm" else "v0"
 
 
+def _length(key, value):
+    length = validate.number(key, value, "m", "nonneg", ScenarioError)
+    if length > 1e3:
+        raise ScenarioError(f"{key} = {validate.short(length)} m is not a vehicle length "
+                            f"(at most 1000 m)")
+    return length
+
+
 @lru_cache(maxsize=64)
 def _nominal_model(model, params):
     from ..model.carfollow import hdv_model
@@ -147,11 +166,21 @@ class AvConfig(Section):
     ----------
     ids : tuple of int or None
         AV ids (1-based); exclusive with ``formation``.  ``()`` is an all-human ring.
-    formation : {"uniform", "platoon"} or None
+    formation : {"uniform", "platoon", "optimal", "worst", "random"} or None
+        ``"optimal"``/``"worst"``: the best/worst formation of ``count`` AVs by the H2 design
+        (J2 with ``gamma`` on the nominal linearisation, spec §6); ``"random"``: a seeded
+        draw of ``count`` distinct ids.
     count : int or None
         Number of AVs of ``formation``.
     start : int or None
-        Id of the first AV of ``formation`` (default 1).
+        Id of the first AV of ``"uniform"`` and ``"platoon"`` (default 1).
+    formation_search : {"auto", "exhaustive", "greedy"}
+        Search of ``"optimal"``/``"worst"``: exhaustive over rotation classes, greedy followed
+        by pairwise-swap local search, or exhaustive while feasible.
+    formation_seed : int
+        Seed of the ``"random"`` formation.
+    length : float
+        AV length [m] (0: point masses).
     spacing : float or None
         AV equilibrium spacing [m]; None: the nominal HDV spacing s* at v*.
     tau, tau_spread : float
@@ -181,6 +210,10 @@ class AvConfig(Section):
     ks: float = num(_AV["ks"], "1/s^2", doc="ACC spacing gain")
     kv: float = num(_AV["kv"], "1/s", doc="ACC speed gain")
     gains_file: str | None = None
+    formation_search: str = word("auto", SEARCH_METHODS, doc="search of the optimal/worst "
+                                 "formation")
+    formation_seed: int = integer(0, minimum=0, doc="seed of the random formation")
+    length: float = num(0.0, "m", "nonneg", doc="AV length (0: point masses)")
     _name = "av"
 
     def _check(self):
@@ -197,8 +230,12 @@ class AvConfig(Section):
         elif self.formation is not None:
             if self.count is None:
                 raise ScenarioError("av.formation needs av.count (the number of AVs)")
-            if self.start is None:
-                object.__setattr__(self, "start", 1)
+            if self.formation in ("uniform", "platoon"):
+                if self.start is None:
+                    object.__setattr__(self, "start", 1)
+            elif self.start is not None:
+                raise ScenarioError(f"av.start places a uniform or platoon formation; the "
+                                    f"{self.formation} formation places its own AVs")
         elif self.count is not None or self.start is not None:
             raise ScenarioError("av.count and av.start need av.formation")
         else:
@@ -220,6 +257,10 @@ class AvConfig(Section):
         elif self.gains_file is not None:
             raise ScenarioError(f"av.gains_file is only read by av.controller = \"file\" "
                                 f"(controller is {self.controller!r}); remove it")
+        if self.formation_seed >= 2 ** 63:
+            raise ScenarioError(f"av.formation_seed must be in [0, {2 ** 63 - 1}], got "
+                                f"{validate.short(self.formation_seed)}")
+        object.__setattr__(self, "length", _length("av.length", self.length))
         if self.controller == "human" and self.spacing is not None:
             raise ScenarioError("av.spacing cannot be set with av.controller = \"human\": "
                                 "human-driven AVs keep the nominal HDV spacing")
@@ -294,7 +335,9 @@ class IntegratorConfig(Section):
         Step [s].
     horizon : float
         Simulated time [s], a whole number of steps.
-    scheme : {"ballistic", "euler"}
+    scheme : {"ballistic", "semi-implicit", "euler"}
+        Position update: trapezoidal ``p += (v_k + v_(k+1)) dt / 2`` (SUMO's ballistic),
+        ``p += v_(k+1) dt`` (SUMO's default Euler) or explicit ``p += v_k dt``.
     log_interval : float
         Time between logged states [s], a whole number of steps.
     stop_on_collision : bool
@@ -346,11 +389,93 @@ class MetricsConfig(Section):
     ----------
     settling_band : float
         Speed band θ of the settling time [m/s] (spec §8).
+    burn_in : float
+        Start of the window of the persistent-disturbance metrics (LQ cost rate, speed
+        spread, mean speed) [s].
     """
 
     settling_band: float = num(presets.SETTLING_BAND, "m/s", "positive",
                                doc="speed band θ of the settling time")
+    burn_in: float = num(0.0, "s", "nonneg", doc="start of the window of the cost rate and "
+                         "speed statistics")
     _name = "metrics"
+
+
+@dataclass(frozen=True)
+class NoiseConfig(Section):
+    """``[noise]``: white acceleration noise (spec §7), off by default.
+
+    Parameters
+    ----------
+    sigma : float
+        Intensity σ [m/s^1.5]: each chosen vehicle's acceleration gets ``w_k ~ N(0, σ²/dt)``
+        per step.
+    vehicles : {"all", "hdv", "av"} or tuple of int
+        Which vehicles are disturbed (ids 1-based).
+    seed : int
+        Seed of the noise; vehicle ``i`` draws from its own stream
+        ``numpy.random.default_rng([seed, i])``, independent of ``hdv.seed``.
+    """
+
+    sigma: float = num(0.0, "m/s^1.5", "nonneg", doc="noise intensity σ (0: off)")
+    vehicles: object = "all"
+    seed: int = integer(0, minimum=0, doc="seed of the noise streams")
+    _name = "noise"
+
+    def _check(self):
+        v = self.vehicles
+        if isinstance(v, str):
+            validate.choice("noise.vehicles", v, NOISE_GROUPS, ScenarioError)
+        elif isinstance(v, (list, tuple)):
+            object.__setattr__(self, "vehicles", tuple(
+                validate.integer(f"noise.vehicles[{j}]", i, 1, error=ScenarioError)
+                for j, i in enumerate(v)))
+            if len(set(self.vehicles)) != len(self.vehicles):
+                raise ScenarioError("noise.vehicles repeats an id; give each vehicle once")
+        else:
+            raise ScenarioError(f"noise.vehicles must be \"all\", \"hdv\", \"av\" or an "
+                                f"array of vehicle ids, got {validate.type_name(v)}")
+        if self.seed >= 2 ** 63:
+            raise ScenarioError(f"noise.seed must be in [0, {2 ** 63 - 1}], got "
+                                f"{validate.short(self.seed)}")
+
+    @property
+    def on(self):
+        """Whether any noise is added."""
+        return self.sigma > 0
+
+
+@dataclass(frozen=True)
+class InitialConfig(Section):
+    """``[initial]``: a start away from the equilibrium (spec §7), off by default.
+
+    Parameters
+    ----------
+    spacing_spread : float
+        Half-width of the uniform spacing deviations [m]; the deviations are shifted to sum
+        to zero, so the ring length stays exact.
+    speed_spread : float
+        Half-width of the uniform speed deviations [m/s].
+    seed : int
+        Seed of the draw (``numpy.random.default_rng(seed)``: n spacing, then n speed
+        deviations).
+    """
+
+    spacing_spread: float = num(0.0, "m", "nonneg", doc="half-width of the spacing "
+                                "deviations")
+    speed_spread: float = num(0.0, "m/s", "nonneg", doc="half-width of the speed deviations")
+    seed: int = integer(0, minimum=0, doc="seed of the initial deviations")
+    _name = "initial"
+
+    def _check(self):
+        if self.seed >= 2 ** 63:
+            raise ScenarioError(f"initial.seed must be in [0, {2 ** 63 - 1}], got "
+                                f"{validate.short(self.seed)}")
+
+    @property
+    def on(self):
+        """Whether the start deviates from the equilibrium."""
+        return self.spacing_spread > 0 or self.speed_spread > 0
 
 
 def check_keys(key, table, valid):
@@ -368,4 +493,5 @@ def check_keys(key, table, valid):
 #: Section name -> class (the table sections of a scenario file).
 SECTION_CLASSES = {"ring": RingConfig, "hdv": HdvConfig, "av": AvConfig,
                    "limits": LimitsConfig, "perturbation": PerturbationConfig,
-                   "integrator": IntegratorConfig, "metrics": MetricsConfig}
+                   "integrator": IntegratorConfig, "metrics": MetricsConfig,
+                   "noise": NoiseConfig, "initial": InitialConfig}

@@ -21,7 +21,7 @@ from .codes import (EVENT_KINDS, OUT_EVENTS, OUT_STATUS, OUT_STEPS, OUT_STOP_STE
 from .prepare import MAX_EVENTS, prepare
 from .scenario import Scenario
 
-__all__ = ["simulate", "Run", "Event", "RUN_STATUSES"]
+__all__ = ["simulate", "Run", "Event", "RUN_STATUSES", "seeds_of"]
 
 #: Values of :attr:`Run.status`.
 RUN_STATUSES = ("ok", "collided")
@@ -79,12 +79,15 @@ class Run:
     emergency_braking_steps : ndarray of int64, shape (n,)
         Steps each vehicle spent in emergency braking.
     metrics : dict
-        ``settling_time`` [s] (NaN if not settled), ``settled``, ``lq_cost``, ``min_spacing``
-        [m], ``min_speed`` [m/s], ``final_mean_speed`` [m/s], ``emergency_braking_steps``
-        (total), ``collided``, ``events`` (count, may exceed ``len(events)``), ``steps``
-        (integrated).
+        ``settling_time`` [s] (NaN if not settled or, under noise, not applicable),
+        ``settled``, ``settling_applicable``, ``lq_cost``, ``lq_cost_rate`` [1/s],
+        ``speed_std`` [m/s], ``mean_speed`` [m/s] (both time averages after the burn-in),
+        ``min_spacing`` [m], ``min_speed`` [m/s], ``final_mean_speed`` [m/s],
+        ``emergency_braking_steps`` (total), ``collided``, ``events`` (count, may exceed
+        ``len(events)``), ``steps`` (integrated).
     seeds : dict
-        ``{"hdv": seed}``: the seed of every draw.
+        The seed of every random stream: ``hdv`` (drivers and lags), ``noise``, ``initial``,
+        ``formation`` (of a random formation).
     status : {"ok", "collided"}
         How the run ended.
     message : str
@@ -155,9 +158,17 @@ def _message(run):
         stopped = "the run stopped" if run.scenario.integrator.stop_on_collision else \
             "the run went on with the vehicle held behind its leader"
         return f"collision{where}; {stopped}"
+    if not m.get("settling_applicable", True):
+        return "reached the horizon (under noise; the settling time does not apply)"
     if m.get("settled"):
         return f"reached the horizon; settled {m['settling_time']:.6g} s after the perturbation"
     return "reached the horizon; the ring did not settle into its band"
+
+
+def seeds_of(scenario):
+    """The seed of every random stream of ``scenario`` (by name)."""
+    return {"hdv": scenario.hdv.seed, "noise": scenario.noise.seed,
+            "initial": scenario.initial.seed, "formation": scenario.av.formation_seed}
 
 
 def simulate(scenario, gains=None, progress=None):
@@ -201,7 +212,8 @@ def simulate(scenario, gains=None, progress=None):
     time = np.arange(it.n_log) * (it.log_every * dt)
     eq = scenario.equilibrium
     metrics = summarise(time, out.velocity, o, out.eb_steps, scenario.settling_start,
-                        scenario.metrics.settling_band, eq.v_eq)
+                        scenario.metrics.settling_band, eq.v_eq, dt=dt,
+                        burn_in=g["weights"].burn_in, noise=bool(scenario.noisy))
     metrics["events"] = int(o[OUT_EVENTS])
     metrics["steps"] = int(o[OUT_STEPS])
     stored = min(int(o[OUT_EVENTS]), MAX_EVENTS)
@@ -219,5 +231,5 @@ def simulate(scenario, gains=None, progress=None):
                K=ctrl.K if feedback else None,
                acc_gain=ctrl.acc_gain if scenario.av.controller == "acc" else None,
                equilibrium=eq, events=events, emergency_braking_steps=out.eb_steps,
-               metrics=metrics, seeds={"hdv": scenario.hdv.seed},
+               metrics=metrics, seeds=seeds_of(scenario),
                status="collided" if int(o[OUT_STATUS]) == STATUS_COLLISION else "ok")

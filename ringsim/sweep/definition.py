@@ -85,7 +85,8 @@ RESERVED_NAMES = ("run", "run_id", "timing", "runs", "sim_time",
 # the drivers with the equilibrium speed and the speed limit; memory: ring, integrator, av.
 _COUPLED = {("ring", "av"), ("ring", "perturbation"), ("ring", "hdv"), ("ring", "limits"),
             ("ring", "integrator"), ("integrator", "av"), ("integrator", "perturbation"),
-            ("hdv", "limits"), ("hdv", "av")}
+            ("hdv", "limits"), ("hdv", "av"), ("ring", "noise"), ("noise", "integrator"),
+            ("noise", "av"), ("metrics", "integrator")}
 
 
 # -- points ----------------------------------------------------------------------------------
@@ -168,6 +169,9 @@ class Sweep:
     description : str
     base_dir : str
         Folder relative ``av.gains_file`` overrides are resolved against.
+    replicates : tuple of str
+        Axes whose values are replicates (driver draws, noise seeds): the summary aggregates
+        over them (:mod:`ringsim.sweep.summary`).
     progress : bool, optional
         Report the validation of a large sweep (see :mod:`ringsim.progress`).
 
@@ -184,6 +188,7 @@ class Sweep:
     text: str = ""
     description: str = ""
     base_dir: str = "."
+    replicates: tuple = ()
     progress: object = field(default=None, repr=False)
     hash: str = field(init=False)
 
@@ -198,12 +203,15 @@ class Sweep:
         storable(self.description, "description")
         storable(self.text, "the sweep file")
         self._check_axes()
+        self._check_replicates()
         size = math.prod(len(a.values) for a in axes)
         if size > MAX_POINTS:
             raise SweepError(f"the sweep expands to {size:.3g} points, more than {MAX_POINTS}; "
                              f"sizes: " + ", ".join(f"{a.key} {len(a.values)}" for a in axes))
         base_toml = scenario_to_toml(self.base)
         definition = {"base": base_toml, "axes": [a.canonical() for a in axes]}
+        if self.replicates:
+            definition["replicates"] = list(self.replicates)
         object.__setattr__(self, "hash", hashlib.sha256(
             canonical_json(definition).encode()).hexdigest())
         object.__setattr__(self, "_base_doc", _resolve_gains(scenario_to_dict(self.base),
@@ -226,6 +234,24 @@ class Sweep:
                                          f"each key may be set by one axis only")
             for key in a.keys:
                 seen[key] = a.key
+
+    def _check_replicates(self):
+        from .summary import group_axis
+
+        reps = self.replicates
+        if isinstance(reps, str) or not all(isinstance(r, str) for r in reps):
+            raise SweepError("replicates must be an array of axis names, e.g. "
+                             "replicates = [\"hdv.seed\"]")
+        object.__setattr__(self, "replicates", tuple(reps))
+        for r in self.replicates:
+            if r not in self.axis_keys:
+                raise SweepError(f"replicates: {r!r} is not an axis; axes: "
+                                 f"{', '.join(self.axis_keys) or '(none)'}")
+            if r == group_axis(self):
+                raise SweepError(f"replicates: {r!r} is the axis the summary groups by; a "
+                                 f"replicate axis is aggregated over")
+        if len(set(self.replicates)) != len(self.replicates):
+            raise SweepError("replicates repeats an axis")
 
     def _run_ids(self):
         """Run ids of every point as 64-bit integers, checked for uniqueness."""

@@ -142,7 +142,10 @@ def _open_work(work, sweep, resume, force, save_trajectories):
 
 def _tasks(sweep, pending, keys, gains, size, trajectories):
     """The chunks of ``pending`` points, grouped by design so each ships one gain."""
+    from ..design.search import formation_cache
+
     base_doc, base_dir = sweep._base_doc, sweep.base_dir
+    formations = dict(formation_cache)
     by_key = {}
     for index in pending:
         by_key.setdefault(keys[index], []).append(index)
@@ -151,7 +154,7 @@ def _tasks(sweep, pending, keys, gains, size, trajectories):
             points = tuple((i, sweep.run_id_of(i), sweep.point(i).overrides, key) for i in part)
             yield Chunk(base_doc=base_doc, base_dir=base_dir, points=points,
                         gains={} if key is None else {key: gains[key]},
-                        trajectories=trajectories)
+                        trajectories=trajectories, formations=formations)
 
 
 def _design(sweep, pending, record):

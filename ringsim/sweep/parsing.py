@@ -16,7 +16,7 @@ from .definition import MAX_POINTS, RESERVED_NAMES, Sweep, _resolve_gains
 
 __all__ = ["load_sweep", "sweep_from_text"]
 
-_TOP_KEYS = ("description", "base", "axes", "variants")
+_TOP_KEYS = ("description", "base", "axes", "variants", "replicates")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -133,8 +133,13 @@ def sweep_from_text(text, base_dir=".", name="sweep", progress=None):
                          f"{validate.type_name(spec)}")
     variants = _parse_variants(d)
     axes = _parse_axes(d, variants)
+    replicates = d.get("replicates", [])
+    if not isinstance(replicates, list):
+        raise SweepError(f"replicates must be an array of axis names, got "
+                         f"{validate.type_name(replicates)}")
     return Sweep(base=base, axes=axes, text=text, description=description,
-                 base_dir=str(base_dir.resolve()), progress=progress)
+                 base_dir=str(base_dir.resolve()), replicates=tuple(replicates),
+                 progress=progress)
 
 
 def load_sweep(path, progress=None):

@@ -16,7 +16,12 @@ METRICS = (
      "settled), a multiple of the log interval"),
     ("settled", "1", "bool", "1 if the ring is back in its band (speed spread and mean "
      "speed) before the horizon"),
+    ("settling_applicable", "1", "bool", "0 under noise: the settling time does not apply"),
     ("lq_cost", "1", "float", "LQ cost accumulated at every integration step"),
+    ("lq_cost_rate", "1/s", "float", "LQ cost after the burn-in divided by its duration"),
+    ("speed_std", "m/s", "float", "time average after the burn-in of the standard deviation "
+     "of the speeds"),
+    ("mean_speed", "m/s", "float", "time average after the burn-in of the mean speed"),
     ("collided", "1", "bool", "1 if a collision happened"),
     ("min_spacing", "m", "float", "smallest spacing of the run"),
     ("min_speed", "m/s", "float", "smallest speed of the run"),
@@ -25,15 +30,20 @@ METRICS = (
      "vehicles)"),
     ("events", "1", "int", "recorded events (emergency-braking onsets, collisions)"),
     ("steps", "1", "int", "integration steps done"),
+    ("formation_J", "s^3/m^2", "float", "J2 of a searched (optimal or worst) formation, NaN "
+     "otherwise"),
 )
 
 #: Text fields of a record besides the metrics, with their descriptions.
 TEXT_FIELDS = (("avs", "AV ids of the run, \"3,8,13\""),
                ("formation_kind", "uniform, platoon, abnormal or none (spec §6)"),
+               ("formation_method", "how the AV ids were chosen: ids, uniform, platoon, "
+                                    "random, or the search exhaustive | greedy"),
                ("status", "ok, collided or failed"),
                ("error", "error of a failed run (\"\" otherwise)"))
 
 _FILL = {"float": math.nan, "bool": False, "int": -1}
+_NOT_FROM_RUN = ("formation_J",)
 _TYPES = {"float": (int, float), "bool": (bool,), "int": (int,)}
 
 
@@ -63,28 +73,34 @@ def _plain(value):
 
 
 def _formation(scenario):
+    """The formation fields of a record: ``avs``, ``formation_kind``, ``formation_method``,
+    ``formation_J``."""
     from ..model.formation import classify
 
-    avs = scenario.avs
-    return ",".join(map(str, avs)), (classify(scenario.n, avs) if avs else "none")
+    f = scenario.formation
+    avs = f["avs"]
+    return {"avs": ",".join(map(str, avs)),
+            "formation_kind": classify(scenario.n, avs) if avs else "none",
+            "formation_method": f["method"], "formation_J": float(f["J"])}
 
 
 def run_record(index, run_id, run, sim_time):
     """The record of a finished run."""
-    metrics = {name: _plain(run.metrics[name]) for name, _, _, _ in METRICS}
-    avs, kind = _formation(run.scenario)
+    metrics = {name: _plain(run.metrics[name]) for name, _, _, _ in METRICS
+               if name not in _NOT_FROM_RUN}
     return {"index": index, "run_id": run_id, "status": run.status, "error": "",
-            "sim_time": sim_time, "avs": avs, "formation_kind": kind, **metrics}
+            "sim_time": sim_time, **metrics, **_formation(run.scenario)}
 
 
 def failed_record(index, run_id, error, scenario=None, sim_time=0.0):
     """The record of a run that failed with ``error`` (an exception)."""
-    avs, kind = ("", "none")
+    formation = {"avs": "", "formation_kind": "none", "formation_method": "",
+                 "formation_J": math.nan}
     if scenario is not None:
         try:
-            avs, kind = _formation(scenario)
+            formation = _formation(scenario)
         except Exception:  # the formation itself may be what failed
             pass
     return {"index": index, "run_id": run_id, "status": "failed",
-            "error": f"{type(error).__name__}: {error}", "sim_time": sim_time, "avs": avs,
-            "formation_kind": kind, **empty_metrics()}
+            "error": f"{type(error).__name__}: {error}", "sim_time": sim_time,
+            **empty_metrics(), **formation}

@@ -1,5 +1,5 @@
-"""The summary of a finished sweep: per-formation statistics and wins (see
-:func:`summarise`).
+"""The summary of a finished sweep: per-formation statistics, wins and paired comparisons
+(see :func:`summarise`).
 
 Runs are grouped by formation — the values of the axis ``formation`` (a named axis), else
 ``av.formation``, else ``av.ids``, else the formation kind of each run.  Per group: runs,
@@ -8,15 +8,33 @@ runs that neither failed nor collided).  *Wins*: points that agree on every othe
 the paper sweep: the same perturbed vehicle) are compared, and the group with the strictly
 lowest settling time (LQ cost) wins; a run that failed, collided or did not settle counts as
 +inf; equal lowest values are a tie.
+
+**Statistics** (spec §8a, :mod:`ringsim.sweep.statistics`): for every metric of
+:data:`STAT_METRICS`, per group the count, mean, median and 95 % confidence interval of the
+mean; for every pair of groups, paired comparisons at equal other coordinates (wins, mean
+paired difference with its 95 % interval, Wilcoxon signed-rank p-value).  When the sweep
+declares replicate axes (``replicates = ["hdv.seed"]``: driver draws, noise seeds), the same
+is reported per value of the remaining axes (the *x* of a figure), over the replicates.  A
+metric's value counts only where it is defined: the settling time of settled runs (not under
+noise), the costs and speeds of runs that neither failed nor collided, the minimum spacing of
+runs that did not fail.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 
-__all__ = ["summarise", "format_summary", "group_axis", "GROUP_AXES"]
+from .statistics import describe, paired
+
+__all__ = ["summarise", "format_summary", "group_axis", "GROUP_AXES", "STAT_METRICS",
+           "metric_value"]
+
+#: Metrics the statistics are reported for.
+STAT_METRICS = ("settling_time", "lq_cost", "lq_cost_rate", "speed_std", "mean_speed",
+                "min_spacing")
 
 #: Axes that name the formation of a run, in order of preference.
 GROUP_AXES = ("formation", "av.formation", "av.ids")
@@ -36,6 +54,62 @@ def _label(value):
     if isinstance(value, list):
         return ",".join(str(v) for v in value)
     return str(value)
+
+
+def metric_value(record, metric):
+    """The value of ``metric`` in ``record`` where it is defined (see the module docstring),
+    else NaN."""
+    status = record["status"]
+    if metric == "settling_time":
+        ok = status == "ok" and record["settled"] and record.get("settling_applicable", True)
+    elif metric == "min_spacing":
+        ok = status != "failed"
+    else:
+        ok = status == "ok"
+    value = record.get(metric)
+    return float(value) if ok and value is not None else math.nan
+
+
+def _statistics(records, labels, order):
+    return {g: {m: describe([metric_value(r, m) for r, lab in zip(records, labels) if lab == g])
+                for m in STAT_METRICS} for g in order}
+
+
+def _paired(cells, order):
+    """Paired comparisons of every pair of groups over ``cells`` ({cell: {group: record}})."""
+    out = []
+    for a, b in itertools.combinations(order, 2):
+        both = [runs for runs in cells.values() if a in runs and b in runs]
+        entry = {"a": a, "b": b}
+        for m in STAT_METRICS:
+            entry[m] = paired([metric_value(runs[a], m) for runs in both],
+                              [metric_value(runs[b], m) for runs in both])
+        out.append(entry)
+    return out
+
+
+def _replicate_cells(sweep, records, labels, order, group_index):
+    """Per value of the non-replicate axes: statistics over the replicates and paired
+    comparisons."""
+    rep = [sweep.axis_keys.index(k) for k in sweep.replicates]
+    x_axes = [i for i in range(len(sweep.axes)) if i != group_index and i not in rep]
+    by_x = {}
+    for r, lab in zip(records, labels):
+        coords = sweep.coords(r["index"])
+        x = tuple(coords[i][1] for i in x_axes)
+        rkey = tuple(repr(coords[i][1]) for i in rep)
+        by_x.setdefault(tuple(repr(v) for v in x), (x, [], {}))
+        entry = by_x[tuple(repr(v) for v in x)]
+        entry[1].append((r, lab))
+        entry[2].setdefault(rkey, {})[lab] = r
+    cells = []
+    for x, pairs, replicate_cells in by_x.values():
+        recs = [r for r, _ in pairs]
+        labs = [lab for _, lab in pairs]
+        cells.append({"x": {sweep.axis_keys[i]: v for i, v in zip(x_axes, x)},
+                      "groups": _statistics(recs, labs, order),
+                      "paired": _paired(replicate_cells, order)})
+    return [sweep.axis_keys[i] for i in x_axes], cells
 
 
 def _stats(values):
@@ -90,7 +164,9 @@ def summarise(sweep, records):
                      "wins_settling_time": 0, "wins_lq_cost": 0}
     out = {"group_by": axis or "formation_kind",
            "compare_over": [sweep.axis_keys[i] for i in others] if others is not None else [],
-           "comparisons": 0, "ties_settling_time": 0, "ties_lq_cost": 0, "groups": groups}
+           "replicates": list(sweep.replicates), "comparisons": 0, "ties_settling_time": 0,
+           "ties_lq_cost": 0, "groups": groups,
+           "statistics": _statistics(records, labels, order)}
     if others is None or len(order) < 2:
         return out
     cells = {}
@@ -98,6 +174,9 @@ def summarise(sweep, records):
         coords = sweep.coords(r["index"])
         cell = tuple(repr(coords[i][1]) for i in others)
         cells.setdefault(cell, {})[lab] = r
+    out["paired"] = _paired(cells, order)
+    if sweep.replicates:
+        out["x_axes"], out["cells"] = _replicate_cells(sweep, records, labels, order, j)
     for runs in cells.values():
         if len(runs) < 2:
             continue
@@ -130,4 +209,28 @@ def format_summary(summary):
     lines.append(f"grouped by {summary['group_by']}; {summary['comparisons']} comparisons "
                  f"over {', '.join(summary['compare_over']) or '-'}; ties: settling time "
                  f"{summary['ties_settling_time']}, LQ cost {summary['ties_lq_cost']}")
+    for g, stats in summary.get("statistics", {}).items():
+        parts = [f"{m} {_ci(stats[m])}" for m in ("settling_time", "lq_cost") if stats[m]["n"]]
+        if parts:
+            lines.append(f"{g}: mean [95 % CI] " + "; ".join(parts))
+    for p in summary.get("paired", []):
+        for m in ("settling_time", "lq_cost"):
+            c = p[m]
+            if c["n"]:
+                pv = "-" if c["wilcoxon_p"] is None else f"{c['wilcoxon_p']:.3g}"
+                lines.append(f"paired {m}, {p['a']} − {p['b']}: {_g(c['mean_difference'])} "
+                             f"{_interval(c['ci95'])} over {c['n']} pairs, wins "
+                             f"{c['wins_a']}:{c['wins_b']}, Wilcoxon p = {pv}")
     return "\n".join(lines)
+
+
+def _g(x):
+    return "-" if x is None else f"{x:.4g}"
+
+
+def _interval(ci):
+    return "[-]" if ci is None else f"[{ci[0]:.4g}, {ci[1]:.4g}]"
+
+
+def _ci(stats):
+    return f"{_g(stats['mean'])} {_interval(stats['ci95'])} (n = {stats['n']})"

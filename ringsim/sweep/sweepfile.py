@@ -67,7 +67,10 @@ __all__ = ["write_sweep", "read_sweep", "sweep_table", "read_trajectory", "Sweep
 FORMAT = "ringsim-sweep"
 FORMAT_VERSION = 2
 STATUSES = ("ok", "collided", "failed")
-_NEW_IN_2 = ("final_mean_speed",)
+#: Columns new in format version 2 and their value when reading a version-1 file.
+_NEW_IN_2 = {"final_mean_speed": np.nan, "settling_applicable": True, "lq_cost_rate": np.nan,
+             "speed_std": np.nan, "mean_speed": np.nan, "formation_J": np.nan,
+             "formation_method": ""}
 
 
 def key_units(key):
@@ -281,13 +284,13 @@ def read_sweep(path):
                 raise ResultFileError(f"{where}: dataset {name!r} (an axis) is missing")
             strings = h5py.check_string_dtype(f[name].dtype) is not None
             columns[name] = read_array(f, name, "S" if strings else "fiub", (n,), where)
-        for name, _ in TEXT_FIELDS:
-            columns[name] = read_array(f, name, "S", (n,), where)
-        for name, _, kind, _ in METRICS:
+        for name, kind in [(t, "S") for t, _ in TEXT_FIELDS] + [(m[0], _KIND[m[2]])
+                                                                  for m in METRICS]:
             if version < 2 and name in _NEW_IN_2:
-                columns[name] = np.full(n, np.nan)
+                columns[name] = np.full(n, _NEW_IN_2[name], dtype=object if kind == "S"
+                                        else None)
             else:
-                columns[name] = read_array(f, name, _KIND[kind], (n,), where)
+                columns[name] = read_array(f, name, kind, (n,), where)
         units = {name: as_str(f[name].attrs.get("units", "1")) for name in columns
                  if name in f}
         sim_time = read_array(f, "timing/sim_time", "f", (n,), where)

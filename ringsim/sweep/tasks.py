@@ -46,6 +46,9 @@ class Chunk:
         Design key → gain ``K`` (k, 2n).
     trajectories : bool
         Also return ``time``, ``position`` and ``velocity`` of each run.
+    formations : dict
+        Searched formations of the driver (:data:`ringsim.design.search.formation_cache`),
+        so no worker searches again.
     """
 
     base_doc: dict
@@ -53,6 +56,7 @@ class Chunk:
     points: tuple
     gains: dict
     trajectories: bool = False
+    formations: dict = None
 
 
 def _scenario(chunk, overrides):
@@ -72,9 +76,11 @@ def run_chunk(chunk):
     list of (dict, dict or None)
         Per point its record and, with ``chunk.trajectories``, its trajectory.
     """
+    from ..design.search import formation_cache
     from ..sim.simulation import simulate
     from .records import failed_record, run_record
 
+    formation_cache.update(chunk.formations or {})
     out = []
     for index, rid, overrides, key in chunk.points:
         t0 = time.perf_counter()
@@ -117,6 +123,7 @@ def plan_designs(sweep, indices):
             pairs = [kv for j, v in zip(relevant, combo) for kv in sweep.axes[j].overrides(v)]
             try:
                 scenario = sweep.scenario_of(pairs)
+                scenario.formation  # a searched formation is searched here, once
                 if scenario.av.controller != "h2":
                     by_combo[combo_key] = None
                 else:
