@@ -131,7 +131,7 @@ def real_array(name, value, ndim=None, shape=None, finite=True, error=ParameterE
     if arr.dtype.kind not in "fiub":
         raise error(f"{name} must be an array of numbers, got {type_name(value)} of "
                     f"{arr.dtype}")
-    arr = arr.astype(float)
+    arr = arr.astype(float, copy=False)
     if ndim is not None and arr.ndim != ndim:
         raise error(f"{name} must be {ndim}-dimensional, got shape {arr.shape}")
     if shape is not None and (arr.ndim != len(shape) or any(

@@ -1,4 +1,5 @@
-"""``ringsim plot KIND FILE``: the paper figures from run, sweep, grid and size-study files."""
+"""``ringsim plot KIND …``: the paper figures, one subcommand (with its own options and help)
+per kind of figure."""
 
 from __future__ import annotations
 
@@ -6,85 +7,166 @@ from pathlib import Path
 
 from ._common import add_driver_args, add_json, driver_coefficients, float_list, id_list
 
-_KINDS = ("trajectories", "ring", "sweep", "grid", "size", "poles", "chains")
-_COMPUTED = ("poles", "chains")  # drawn from driver options, not from a file
+_HELP = {
+    "trajectories": ("speed on the ring (heat map, AV trajectories) and speeds of a run file",
+                     "Two panels of one run file (ringsim run -o): (a) the space-time speed "
+                     "field with the AV trajectories over it and the braking window, (b) the "
+                     "speed of every vehicle."),
+    "ring": ("snapshot of the ring at one time (and an animation) of a run file",
+             "The vehicles on the ring at --time, coloured by speed; --animate also writes a "
+             "movie of the whole run (.gif with Pillow, .mp4 with ffmpeg)."),
+    "sweep": ("settling time and LQ cost against the swept axis of a sweep file",
+              "Comparison of the formations of a sweep file (ringsim sweep -o) against its "
+              "swept axis, with the AV positions of each formation."),
+    "grid": ("class of the best/worst formation over a formation-grid file",
+             "Class maps of the best and worst formation over the OVM grid of a "
+             "formation-grid file (ringsim formation-grid -o), over the string-stability "
+             "index."),
+    "size": ("J of uniform and platoon against the ring size of a size-study file",
+             "J of the uniform and the platoon formation against n, from a size-study file "
+             "(ringsim size-study -o)."),
+    "poles": ("closed-loop poles of several formations (computed from driver options)",
+              "Pole map of several formations (default: the platoon and the uniform formation "
+              "of --k AVs) of the cooperative H2 loop, or of the ACC loop with --acc."),
+    "chains": ("marginal gains of the submodularity chain test (computed)",
+               "Marginal gains along random chains of the submodularity test of J2, or of J1 "
+               "with --acc, with the violations of diminishing returns highlighted."),
+}
+_FILES = {"trajectories": "RUN.h5", "ring": "RUN.h5", "sweep": "SWEEP.h5", "grid": "GRID.h5",
+          "size": "SIZE.h5"}
+
+
+def _time_range(text):
+    """argparse type: ``full`` or ``T0,T1`` [s]."""
+    if text.strip().lower() == "full":
+        return "full"
+    return float_list(2, "--time-range")(text)
+
+
+def _add_output(p, what="FILE-KIND.png"):
+    p.add_argument("-o", "--output", default=None,
+                   help=f"figure file (.png, .pdf, .svg; default {what}); its folder must "
+                        f"exist")
+    p.add_argument("--force", action="store_true", help="overwrite existing output files")
+    add_json(p)
+
+
+def _add_file_kinds(kinds):
+    for kind, file in _FILES.items():
+        p = kinds.add_parser(kind, help=_HELP[kind][0], description=_HELP[kind][1])
+        p.add_argument("file", metavar=file, help="result file")
+        _add_output(p, f"{file.split('.')[0]}-{kind}.png beside it")
+        if kind in ("trajectories", "ring"):
+            p.add_argument("--speed-range", type=float_list(2, "--speed-range"), default=None,
+                           metavar="LO,HI", help="speed colour scale [m/s] (default the "
+                                                 "run's own speeds); give two figures the "
+                                                 "same range to compare them")
+        if kind == "trajectories":
+            p.add_argument("--time-range", type=_time_range, default=None, metavar="T0,T1",
+                           help="times shown [s], or 'full' (default: 5 s before the braking "
+                                "to 15 s after the ring settled)")
+        if kind == "ring":
+            p.add_argument("--time", type=float, default=None,
+                           help="snapshot time [s] (default the end of the run)")
+            p.add_argument("--animate", default=None, metavar="MOVIE",
+                           help="also write an animation of the whole run (.gif with Pillow, "
+                                ".mp4 with ffmpeg); its folder must exist")
+            p.add_argument("--fps", type=float, default=20.0,
+                           help="animation frames per second (default 20)")
+            p.add_argument("--every", type=int, default=5,
+                           help="animate every N-th logged state (default 5)")
+            p.add_argument("--no-progress", action="store_true",
+                           help="no progress report of the animation on stderr")
+        if kind == "grid":
+            p.add_argument("--which", choices=("best", "worst", "both"), default="both",
+                           help="rows to draw (default both)")
+        p.set_defaults(func=run)
+
+
+def _add_computed_kinds(kinds):
+    for kind in ("poles", "chains"):
+        p = kinds.add_parser(kind, help=_HELP[kind][0], description=_HELP[kind][1])
+        _add_output(p, f"ringsim-{kind}.png")
+        p.add_argument("--n", type=int, default=12, help="ring size (default 12)")
+        p.add_argument("--acc", type=float_list(2, "--acc"), default=None, metavar="KS,KV",
+                       help="the ACC loop / J1 with these gains instead of the cooperative "
+                            "H2 loop / J2")
+        p.add_argument("--gamma", type=float_list(None, "--gamma"), default=None,
+                       help="weights (default 0.03,0.15,0.1; with --acc 0.01,0.05)")
+        if kind == "poles":
+            p.add_argument("--k", type=int, default=3,
+                           help="AVs of the default platoon and uniform (default 3)")
+            p.add_argument("--avs", type=id_list, action="append", default=None,
+                           help="a formation to draw (repeat for several), e.g. --avs 1,2,3 "
+                                "--avs 1,5,9")
+        else:
+            p.add_argument("--chains", type=int, default=20,
+                           help="random chains (default 20)")
+            p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+        add_driver_args(p)
+        p.set_defaults(func=run)
 
 
 def register(sub):
     p = sub.add_parser("plot", help="figures from result files (PNG; PDF/SVG by extension)",
-                       description="Draw a figure from a result file: trajectories/ring of a "
-                                   "run file, sweep comparison of a sweep file, class map of a "
-                                   "formation-grid file, J2 against n of a size-study file; "
-                                   "'poles' computes the pole map of several formations "
-                                   "(default platoon and uniform) and 'chains' the marginal "
-                                   "gains of the submodularity chain test, from driver "
-                                   "options.")
-    p.add_argument("kind", choices=_KINDS, help="which figure")
-    p.add_argument("file", nargs="?", default=None,
-                   help="result file (not for 'poles' and 'chains')")
-    p.add_argument("-o", "--output", default=None,
-                   help="figure file (.png, .pdf, .svg; default FILE-KIND.png)")
-    p.add_argument("--force", action="store_true", help="overwrite an existing figure")
-    p.add_argument("--time", type=float, default=None, help="ring: snapshot time [s]")
-    p.add_argument("--animate", default=None, metavar="MOVIE",
-                   help="ring: also write an animation (.gif with Pillow, .mp4 with ffmpeg)")
-    p.add_argument("--n", type=int, default=12, help="poles, chains: ring size (default 12)")
-    p.add_argument("--k", type=int, default=3,
-                   help="poles: number of AVs of the default platoon and uniform (default 3)")
-    p.add_argument("--avs", type=id_list, action="append", default=None,
-                   help="poles: a formation to draw (repeat for several), e.g. --avs 1,2,3 "
-                        "--avs 1,5,9")
-    p.add_argument("--acc", type=float_list(2, "--acc"), default=None, metavar="KS,KV",
-                   help="poles, chains: ACC loop / J1 instead of the cooperative H2 loop / J2")
-    p.add_argument("--gamma", type=float_list(None, "--gamma"), default=None,
-                   help="poles, chains: weights (default 0.03,0.15,0.1; with --acc "
-                        "0.01,0.05)")
-    p.add_argument("--chains", type=int, default=20, help="chains: random chains (default 20)")
-    p.add_argument("--seed", type=int, default=0, help="chains: seed (default 0)")
-    add_driver_args(p)
-    add_json(p)
-    p.set_defaults(func=run)
+                       description="Draw a figure; each KIND has its own options "
+                                   "('ringsim plot KIND --help').")
+    kinds = p.add_subparsers(dest="kind", metavar="KIND")
+    kinds.required = True
+    _add_file_kinds(kinds)
+    _add_computed_kinds(kinds)
 
 
-def _output(args, default_stem):
+def _outputs(args):
+    """The figure (and animation) paths, checked before any work."""
     from ..io.atomic import check_output
 
-    path = Path(args.output) if args.output else Path(f"{default_stem}-{args.kind}.png")
-    return check_output(path, args.force)
+    stem = str(Path(args.file).with_suffix("")) if getattr(args, "file", None) else "ringsim"
+    out = check_output(Path(args.output) if args.output else Path(f"{stem}-{args.kind}.png"),
+                       args.force, what="figure")
+    movie = getattr(args, "animate", None)
+    if movie:
+        from ..plot.ring import movie_writer
+
+        movie_writer(movie)
+        check_output(movie, args.force, what="animation")
+    return out, movie
+
+
+def _run_figure(args, written):
+    from .. import plot
+    from ..sim.runfile import read_run
+
+    run_ = read_run(args.file)
+    if args.kind == "trajectories":
+        return plot.trajectories(run_, speed_range=args.speed_range,
+                                 time_range=args.time_range)
+    fig = plot.ring_snapshot(run_, time=args.time, speed_range=args.speed_range)
+    if args.animate:
+        written["animation"] = str(plot.animate_ring(run_, args.animate, fps=args.fps,
+                                                     every=args.every,
+                                                     speed_range=args.speed_range))
+    return fig
 
 
 def run(args):
     from .. import plot
-    from ..errors import ParameterError
 
-    if args.kind not in _COMPUTED and args.file is None:
-        raise ParameterError(f"'ringsim plot {args.kind}' needs a result FILE")
-    if args.kind in _COMPUTED and args.file is not None:
-        raise ParameterError(f"'ringsim plot {args.kind}' is computed from driver options; "
-                             f"it takes no FILE (got {args.file!r})")
-    stem = str(Path(args.file).with_suffix("")) if args.file else "ringsim"
-    out = _output(args, stem)
+    out, _ = _outputs(args)
     written = {}
     if args.kind in ("trajectories", "ring"):
-        from ..sim.runfile import read_run
-
-        run_ = read_run(args.file)
-        fig = plot.trajectories(run_) if args.kind == "trajectories" else \
-            plot.ring_snapshot(run_, time=args.time)
-        if args.animate:
-            from ..io.atomic import check_output
-
-            check_output(args.animate, args.force)
-            written["animation"] = str(plot.animate_ring(run_, args.animate))
+        fig = _run_figure(args, written)
     elif args.kind == "sweep":
         from ..sweep.sweepfile import read_sweep
 
-        table, avs, x = plot.sweep_table_for_plot(read_sweep(args.file))
-        fig = plot.sweep_comparison(table, avs=avs, x=x)
+        data = read_sweep(args.file)
+        table, avs, x = plot.sweep_table_for_plot(data)
+        fig = plot.sweep_comparison(table, avs=avs, x=x, bands=plot.bands_for_plot(data))
     elif args.kind == "grid":
         from ..design.studyfiles import read_formation_grid
 
-        fig = plot.grid_classes(read_formation_grid(args.file))
+        which = ("best", "worst") if args.which == "both" else (args.which,)
+        fig = plot.grid_classes(read_formation_grid(args.file), which=which)
     elif args.kind == "size":
         from ..design.studyfiles import read_size_study
 
@@ -93,7 +175,7 @@ def run(args):
         fig = _poles_figure(args)
     else:
         fig = _chains_figure(args)
-    written["figure"] = str(plot.save(fig, out))
+    written["figure"] = str(plot.save(fig, out, force=args.force))
     return written
 
 

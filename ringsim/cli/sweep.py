@@ -53,6 +53,10 @@ def register(sub):
                         "few seconds otherwise)")
     p.add_argument("--save-trajectories", action="store_true",
                    help="store position and velocity of every run under runs/<run_id>/")
+    p.add_argument("--trajectories", type=_positive_int, default=5, metavar="VEHICLE",
+                   help="with --plot: draw the trajectories of the runs in which this vehicle "
+                        "brakes (default 5, the paper's case; the first point of each "
+                        "formation if the sweep does not brake it)")
     p.add_argument("--plot", action="store_true",
                    help="also draw the figures (comparison against the swept axis, "
                         "trajectories of one run per formation) next to the sweep file; "
@@ -73,7 +77,7 @@ def run(args):
         from ..plot import sweep_figure_paths
 
         make_folder(output.parent)
-        for path in sweep_figure_paths(sweep, output.parent):
+        for path in sweep_figure_paths(sweep, output.parent, vehicle=args.trajectories):
             check_output(path, args.force, what="figure")
     try:
         r = run_sweep(sweep, output, workers=args.workers, scheduler=args.scheduler,
@@ -104,7 +108,8 @@ def run(args):
     if args.plot:
         from ..plot import sweep_figures
 
-        figures = sweep_figures(sweep, r.path, Path(r.path).parent, force=args.force)
+        figures = sweep_figures(sweep, r.path, Path(r.path).parent, force=args.force,
+                                vehicle=args.trajectories)
         out["figures"] = [str(p) for p, _ in figures]
     if not args.json:
         out["summary"] = "\n" + format_summary(r.summary)

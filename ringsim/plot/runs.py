@@ -1,185 +1,374 @@
-"""Figures of one run: time–space diagram, velocity profiles, ring snapshot and animation."""
+"""Figures of one run: the space–time speed field, the speed traces, and both side by side.
+
+The speed field is a heat map of the speed on the ring (interpolated along the ring between
+the vehicles at every logged time) with the AV trajectories over it, so a stop-and-go wave
+shows as a dark band running against the traffic and its damping as the band fading.  The
+perturbation (braking) window is the yellow of the colour language (:mod:`.style`).
+"""
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.collections import LineCollection
+from matplotlib import patheffects
+from matplotlib.patches import Patch
 
 from ..errors import ParameterError
-from .style import COLUMN, DOUBLE, PALETTE, new_figure, style, styled
+from .style import (AV_COLOUR, DOUBLE, HDV_COLOUR, PERTURBATION_COLOUR, SPEED_CMAP,
+                    new_figure, speed_norm, style, styled)
 
-__all__ = ["time_space_diagram", "velocity_profiles", "trajectories", "ring_snapshot",
-           "animate_ring"]
+__all__ = ["speed_range", "time_space_diagram", "velocity_profiles", "trajectories",
+           "run_title", "default_window", "time_window", "perturbation_windows",
+           "PRE_PERTURBATION", "POST_SETTLING"]
+
+#: Seconds shown before the first perturbation by default [s].
+PRE_PERTURBATION = 5.0
+#: Seconds shown after the ring settled by default [s].
+POST_SETTLING = 15.0
+_AV_HALO = [patheffects.withStroke(linewidth=1.5, foreground="white")]
+_BRAKE_EDGE = [patheffects.withStroke(linewidth=3.6, foreground="black")]
 
 
-def _speed_norm(run):
-    """Colour scale over the speeds that occur (a 0..v_max scale washes the wave out)."""
-    v = run.velocity[np.isfinite(run.velocity)]
-    lo, hi = (float(v.min()), float(v.max())) if v.size else (0.0, 1.0)
-    return plt.Normalize(lo, max(hi, lo + 1e-3))
+def speed_range(*runs):
+    """The lowest and highest finite speed over every vehicle of ``runs``.
+
+    Pass it as ``speed_range=`` to several figures to give them one colour scale.
+
+    Parameters
+    ----------
+    *runs : Run
+
+    Returns
+    -------
+    (float, float)
+        ``(lowest, highest)`` [m/s]; ``(0, 1)`` if no speed is finite.
+    """
+    lo, hi = np.inf, -np.inf
+    for run in runs:
+        v = np.asarray(run.velocity)
+        v = v[np.isfinite(v)]
+        if v.size:
+            lo, hi = min(lo, float(v.min())), max(hi, float(v.max()))
+    return (lo, hi) if lo <= hi else (0.0, 1.0)
 
 
-def _perturbation_windows(run):
-    return [(p.start, p.start + p.duration, p.vehicle) for p in run.scenario.perturbations]
+_own_range = speed_range  # the figure functions' parameter of the same name shadows it
+
+
+def perturbation_windows(run):
+    """The perturbation windows of a run.
+
+    Parameters
+    ----------
+    run : Run
+
+    Returns
+    -------
+    list of (float, float, int, float)
+        ``(start [s], end [s], vehicle id, forced acceleration [m/s²])`` per perturbation.
+    """
+    return [(p.start, p.start + p.duration, p.vehicle, p.accel)
+            for p in run.scenario.perturbations]
+
+
+def _last_time(run):
+    """Last logged time with a finite state [s] (a collision stops the log)."""
+    ok = np.flatnonzero(np.isfinite(run.position).all(axis=1))
+    return float(run.time[ok[-1]] if ok.size else run.time[-1])
+
+
+def default_window(*runs):
+    """The times shown by default: one window for all ``runs``.
+
+    From :data:`PRE_PERTURBATION` s before the first perturbation to :data:`POST_SETTLING` s
+    after the last run settled (to the last logged state of a run that does not settle).
+
+    Parameters
+    ----------
+    *runs : Run
+
+    Returns
+    -------
+    (float, float)
+        ``(t0, t1)`` [s].
+    """
+    lo, hi = np.inf, -np.inf
+    for run in runs:
+        t_first, t_last = float(run.time[0]), _last_time(run)
+        starts = [w[0] for w in perturbation_windows(run)]
+        st = run.metrics.get("settling_time")
+        lo = min(lo, max(t_first, min(starts) - PRE_PERTURBATION) if starts else t_first)
+        end = min(starts) + st + POST_SETTLING if starts and st is not None and \
+            np.isfinite(st) else t_last
+        hi = max(hi, min(t_last, end))
+    return lo, hi
+
+
+def time_window(run, time_range=None):
+    """The times a figure of ``run`` shows.
+
+    Parameters
+    ----------
+    run : Run
+    time_range : (float, float) or "full", optional
+        ``(t0, t1)`` [s] within the run, ``"full"`` for the whole run, or None for
+        :func:`default_window`.
+
+    Returns
+    -------
+    (float, float)
+        ``(t0, t1)`` [s].
+
+    Raises
+    ------
+    ParameterError
+        For a range outside the run or not increasing.
+    """
+    t_first, t_last = float(run.time[0]), float(run.time[-1])
+    if time_range is None:
+        return default_window(run)
+    if isinstance(time_range, str) and time_range == "full":
+        return t_first, t_last
+    try:
+        lo, hi = (float(v) for v in time_range)
+    except (TypeError, ValueError):
+        raise ParameterError(f"time range must be 'full' or (start, end) [s], got "
+                             f"{time_range!r}") from None
+    if not (t_first <= lo < hi <= t_last + 1e-9):
+        raise ParameterError(f"time range must lie within the run, {t_first:g} to "
+                             f"{t_last:g} s, with start < end; got ({lo:g}, {hi:g})")
+    return lo, hi
+
+
+def _ids_text(ids):
+    """``"3, 8, 13"`` or ``"17–24"`` (runs of consecutive ids collapsed)."""
+    parts, ids = [], sorted(int(i) for i in ids)
+    start = prev = None
+    for i in ids + [None]:
+        if i is not None and prev is not None and i == prev + 1:
+            prev = i
+            continue
+        if start is not None:
+            parts.append(str(start) if start == prev else
+                         f"{start}, {prev}" if prev == start + 1 else f"{start}–{prev}")
+        start = prev = i
+    return ", ".join(parts)
+
+
+def _formation_text(run):
+    """``"uniform formation {3, 8, 13}"``; a searched or drawn formation says so as well."""
+    from ..model.formation import classify
+
+    if not run.avs:
+        return "all-human ring"
+    kind = classify(run.n, run.avs)
+    how = getattr(getattr(run.scenario, "av", None), "formation", None)
+    name = f"{how} formation ({kind})" if how and how != kind and how not in (
+        "uniform", "platoon") else f"{kind} formation"
+    return f"{name} {{{_ids_text(run.avs)}}}"
+
+
+def run_title(run):
+    """The default title of a run's figures: formation, braking (and noise), the metrics.
+
+    Parameters
+    ----------
+    run : Run
+
+    Returns
+    -------
+    str
+        E.g. ``"uniform formation {3, 8, …} (n = 40, k = 8); vehicle 5 brakes at 30 s (…)"``
+        and, on a second line, the settling time (or the collision) and the LQ cost.
+    """
+    brakes = "; ".join(f"vehicle {veh} brakes at {t0:g} s ({acc:g} m/s² for {t1 - t0:g} s)"
+                       .replace("-", "−") for t0, t1, veh, acc in perturbation_windows(run))
+    noise = getattr(run.scenario, "noise", None)
+    if noise is not None and getattr(noise, "on", False):
+        brakes = "; ".join(filter(None, [brakes, f"acceleration noise σ = {noise.sigma:g} m/s^1.5"]))
+    m = run.metrics
+    st = m.get("settling_time")
+    st = "not settled" if st is None or not np.isfinite(st) else f"settling time {st:.1f} s"
+    crash = [e for e in run.events if e.kind == "collision"]
+    if crash:
+        st = f"collision of vehicle {crash[0].vehicle} at {crash[0].time:.1f} s"
+    text = f"{_formation_text(run)} (n = {run.n}, k = {len(run.avs)})"
+    return f"{text}; {brakes}\n{st}, LQ cost {m['lq_cost']:.3g}" if brakes else \
+        f"{text}: {st}, LQ cost {m['lq_cost']:.3g}"
+
+
+def _speed_field(run, t0, t1, max_points, cells):
+    """``(times, ring positions, speed (cells, times))`` of the heat map."""
+    rows = np.flatnonzero((run.time >= t0 - 1e-9) & (run.time <= t1 + 1e-9))
+    rows = rows[::max(1, int(np.ceil(rows.size / max_points)))]
+    L = run.equilibrium.length
+    grid = (np.arange(cells) + 0.5) * L / cells
+    field = np.full((cells, rows.size), np.nan)
+    for c, r in enumerate(rows):
+        x, v = run.position[r], run.velocity[r]
+        ok = np.isfinite(x) & np.isfinite(v)
+        if ok.sum() >= 2:  # linear in position between neighbours, periodic round the ring
+            field[:, c] = np.interp(grid, np.mod(x[ok], L), v[ok], period=L)
+        elif ok.any():
+            field[:, c] = v[ok][0]
+    return run.time[rows], grid, field
+
+
+def _ring_path(run, i, rows):
+    """``(t, position mod L)`` of vehicle ``i`` with NaN where it wraps round the ring."""
+    L = run.equilibrium.length
+    t, y = run.time[rows], np.mod(run.position[rows, i], L)
+    jump = np.flatnonzero(np.abs(np.diff(y)) > 0.5 * L)
+    return np.insert(t, jump + 1, np.nan), np.insert(y, jump + 1, np.nan)
 
 
 @styled
-def time_space_diagram(run, ax=None, max_points=400):
-    """Position along the ring against time, coloured by speed; AV trajectories in black.
+def time_space_diagram(run, ax=None, max_points=600, speed_range=None, time_range=None,
+                       colorbar=True, cells=400, legend=None):
+    """Speed on the ring against time (heat map) with the AV trajectories over it.
 
     Parameters
     ----------
     run : Run
     ax : matplotlib Axes, optional
     max_points : int
-        Samples per vehicle drawn (the log is decimated evenly beyond that).
+        Time columns of the heat map (the log is decimated evenly beyond that).
+    speed_range : (float, float), optional
+        Colour scale [m/s] (default the run's own, :func:`speed_range`); give several
+        figures the same range to compare them.
+    time_range : (float, float) or "full", optional
+        Times shown [s] (default :func:`default_window`).
+    colorbar : bool
+        Draw the speed colour bar.
+    cells : int
+        Cells along the ring.
+    legend : bool, optional
+        Draw the legend above the axes (default: when the figure is made here).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
+    legend = ax is None if legend is None else legend
     fig, ax = (ax.figure, ax) if ax is not None else new_figure(height=2.6)
+    norm = speed_norm(speed_range if speed_range is not None else _own_range(run))
+    t0, t1 = time_window(run, time_range)
     L = run.equilibrium.length
-    step = max(1, run.time.size // max_points)
-    t = run.time[::step]
-    pos = np.mod(run.position[::step], L)
-    vel = run.velocity[::step]
-    segs, cols, av_segs = [], [], []
-    for i in range(run.n):
-        x, y, c = t, pos[:, i], vel[:, i]
-        ok = np.isfinite(y)
-        x, y, c = x[ok], y[ok], c[ok]
-        pts = np.stack([x, y], axis=1)
-        seg = np.stack([pts[:-1], pts[1:]], axis=1)
-        keep = np.abs(np.diff(y)) < 0.5 * L  # drop the jump where the vehicle wraps round
-        (av_segs if run.is_av[i] else segs).append(seg[keep])
-        if not run.is_av[i]:
-            cols.append(0.5 * (c[:-1] + c[1:])[keep])
-    hdv = LineCollection(np.concatenate(segs) if segs else np.zeros((0, 2, 2)),
-                         cmap="viridis", norm=_speed_norm(run), linewidths=0.6)
-    hdv.set_array(np.concatenate(cols) if cols else np.zeros(0))
-    ax.add_collection(hdv)
-    if av_segs:
-        ax.add_collection(LineCollection(np.concatenate(av_segs), colors="k", linewidths=1.1,
-                                         label="AV"))
-    for t0, t1, _ in _perturbation_windows(run):
-        ax.axvspan(t0, t1, color=PALETTE[1], alpha=0.15, lw=0)
-    ax.set_xlim(run.time[0], run.time[-1])
+    times, _, field = _speed_field(run, t0, t1, max_points, cells)
+    dt = float(times[1] - times[0]) if times.size > 1 else 1.0
+    image = ax.imshow(field, origin="lower", aspect="auto", cmap=SPEED_CMAP, norm=norm,
+                      extent=(times[0] - dt / 2, times[-1] + dt / 2, 0, L),
+                      interpolation="nearest")
+    rows = np.flatnonzero((run.time >= t0 - 1e-9) & (run.time <= t1 + 1e-9))
+    for j, i in enumerate(np.flatnonzero(run.is_av)):
+        ax.plot(*_ring_path(run, i, rows), color=AV_COLOUR, lw=0.6, path_effects=_AV_HALO,
+                label="AV" if j == 0 else None)
+    for k, (b0, b1, veh, _) in enumerate(perturbation_windows(run)):
+        sel = np.flatnonzero((run.time >= b0 - 1e-9) & (run.time <= b1 + 1e-9))
+        ax.plot(*_ring_path(run, veh - 1, sel), color=PERTURBATION_COLOUR, lw=2.2,
+                solid_capstyle="butt", path_effects=_BRAKE_EDGE, zorder=4,
+                label=f"braking: vehicle {veh}, {b0:g}–{b1:g} s" if k == 0 else None)
+        ax.axvspan(b0, b1, ymin=1.0, ymax=1.035, color=PERTURBATION_COLOUR, ec="k", lw=0.4,
+                   clip_on=False)
+    ax.set_xlim(t0, t1)
     ax.set_ylim(0, L)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("position on the ring [m]")
-    fig.colorbar(hdv, ax=ax, label="speed [m/s]", pad=0.01)
-    if av_segs:
-        ax.legend(loc="upper right", frameon=True, framealpha=0.8)
-    style(ax)
+    if colorbar:
+        fig.colorbar(image, ax=ax, label="speed [m/s]", pad=0.025)
+    if legend and ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower left", bbox_to_anchor=(0, 1.05), ncols=2, frameon=False,
+                  borderaxespad=0)
     return fig
 
 
 @styled
-def velocity_profiles(run, ax=None):
-    """Speed of every vehicle against time: HDVs grey, AVs in colour, braking shaded."""
+def velocity_profiles(run, ax=None, speed_range=None, time_range=None, legend=True):
+    """Speed of every vehicle against time: HDVs grey, AVs black, braking window yellow.
+
+    Parameters
+    ----------
+    run : Run
+    ax : matplotlib Axes, optional
+    speed_range : (float, float), optional
+        Speed axis limits [m/s] (padded by 3 %; default the run's own speeds).
+    time_range : (float, float) or "full", optional
+        As for :func:`time_space_diagram`.
+    legend : bool
+        Draw the legend above the axes (outside the data).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig, ax = (ax.figure, ax) if ax is not None else new_figure(height=2.4)
+    t0, t1 = time_window(run, time_range)
+    rows = np.flatnonzero((run.time >= t0 - 1e-9) & (run.time <= t1 + 1e-9))
+    t = run.time[rows]
     for i in np.flatnonzero(~run.is_av):
-        ax.plot(run.time, run.velocity[:, i], color="0.65", lw=0.5)
+        ax.plot(t, run.velocity[rows, i], color=HDV_COLOUR, lw=0.5,
+                label="HDV" if i == np.flatnonzero(~run.is_av)[0] else None)
     for j, i in enumerate(np.flatnonzero(run.is_av)):
-        ax.plot(run.time, run.velocity[:, i], color=PALETTE[j % 7], lw=0.9,
-                label="AVs" if j == 0 else None)
-    ax.plot([], [], color="0.65", lw=0.5, label="HDVs")
-    for k, (t0, t1, veh) in enumerate(_perturbation_windows(run)):
-        ax.axvspan(t0, t1, color=PALETTE[1], alpha=0.15, lw=0,
+        ax.plot(t, run.velocity[rows, i], color=AV_COLOUR, lw=0.8, zorder=3,
+                label="AV" if j == 0 else None)
+    for k, (b0, b1, veh, _) in enumerate(perturbation_windows(run)):
+        ax.axvspan(b0, b1, color=PERTURBATION_COLOUR, alpha=0.8, lw=0, zorder=0,
                    label=f"braking (vehicle {veh})" if k == 0 else None)
-    ax.set_xlim(run.time[0], run.time[-1])
+    lo, hi = speed_range if speed_range is not None else _own_range(run)
+    pad = 0.03 * max(hi - lo, 1e-3)
+    ax.set_ylim(lo - pad, hi + pad)
+    ax.set_xlim(t0, t1)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("speed [m/s]")
-    ax.legend(loc="upper right", frameon=True, framealpha=0.8)
+    if legend:
+        ax.legend(loc="lower left", bbox_to_anchor=(0, 1.02), ncols=3, frameon=False,
+                  borderaxespad=0)
     style(ax)
     return fig
 
 
-@styled
-def trajectories(run, title=None):
-    """Two-panel figure: time–space diagram and velocity profiles of one run."""
-    fig, (a, b) = new_figure(1, 2, width=DOUBLE, height=2.6)
-    time_space_diagram(run, ax=a)
-    velocity_profiles(run, ax=b)
-    if title is None:
-        from ..model.formation import classify
+def _legend_handles(run):
+    from matplotlib.lines import Line2D
 
-        kind = classify(run.n, run.avs) if run.avs else "all-human"
-        m = run.metrics
-        st = m.get("settling_time")
-        st = "not settled" if st is None or not np.isfinite(st) else f"settling {st:.1f} s"
-        title = (f"{kind} formation, n = {run.n}, k = {len(run.avs)}: {st}, "
-                 f"LQ cost {m['lq_cost']:.3g}")
-    fig.suptitle(title, fontsize=8)
-    return fig
+    handles = [Line2D([], [], color=HDV_COLOUR, lw=0.8, label="HDV speed"),
+               Line2D([], [], color=AV_COLOUR, lw=0.9, path_effects=_AV_HALO,
+                      label="AV (trajectory, speed)")]
+    windows = perturbation_windows(run)
+    if windows:
+        b0, b1, veh, acc = windows[0]
+        handles.append(Patch(facecolor=PERTURBATION_COLOUR, edgecolor="k", lw=0.4,
+                             label=f"braking: vehicle {veh}, {b0:g}–{b1:g} s"))
+    return handles
 
 
 @styled
-def ring_snapshot(run, time=None, ax=None):
-    """Vehicles on a circle at one time, AVs as squares, coloured by speed."""
-    fig, ax = (ax.figure, ax) if ax is not None else new_figure(height=COLUMN * 0.85)
-    if time is not None and not (np.isfinite(time) and run.time[0] <= time <= run.time[-1]):
-        raise ParameterError(f"snapshot time must be within the run, {run.time[0]:g} to "
-                             f"{run.time[-1]:g} s, got {time}")
-    row = -1 if time is None else int(np.argmin(np.abs(run.time - time)))
-    L = run.equilibrium.length
-    ang = 2 * np.pi * np.mod(run.position[row], L) / L
-    x, y = np.cos(ang), np.sin(ang)
-    norm = _speed_norm(run)
-    ax.add_patch(plt.Circle((0, 0), 1.0, fill=False, color="0.8", lw=4, zorder=0))
-    sc = ax.scatter(x[~run.is_av], y[~run.is_av], c=run.velocity[row, ~run.is_av], cmap="viridis",
-                    norm=norm, s=18, marker="o", edgecolors="none", label="HDV")
-    ax.scatter(x[run.is_av], y[run.is_av], c=run.velocity[row, run.is_av], cmap="viridis",
-               norm=norm, s=36, marker="s", edgecolors="k", linewidths=0.8, label="AV")
-    for vid in (1,):
-        ax.annotate(str(vid), (1.12 * x[vid - 1], 1.12 * y[vid - 1]), ha="center", va="center",
-                    fontsize=6)
-    ax.set_aspect("equal")
-    ax.set_xlim(-1.25, 1.25)
-    ax.set_ylim(-1.25, 1.25)
-    ax.axis("off")
-    ax.set_title(f"t = {run.time[row]:.1f} s")
-    ax.legend(loc="center", frameon=False)
-    fig.colorbar(sc, ax=ax, label="speed [m/s]", shrink=0.8)
-    return fig
+def trajectories(run, title=None, speed_range=None, time_range=None):
+    """Two panels: (a) the space–time speed field with the AV trajectories, (b) the speeds.
 
+    Parameters
+    ----------
+    run : Run
+    title : str, optional
+        Default: formation, AV ids, the braking and the metrics (:func:`run_title`).
+    speed_range : (float, float), optional
+        One speed scale [m/s] for the colour map of (a) and the axis of (b) (default the
+        run's own); give two figures the same range to compare them.
+    time_range : (float, float) or "full", optional
+        Times shown [s] (default :func:`default_window`).
 
-@styled
-def animate_ring(run, path, fps=20, every=5):
-    """Write an animation of :func:`ring_snapshot` to ``path`` (.gif with Pillow, .mp4 with ffmpeg).
-
-    Raises :class:`ParameterError` naming the missing writer when it is not available.
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
-    from matplotlib import animation
+    from .style import panel_label
 
-    path = Path(path)
-    writers = {".gif": "pillow", ".mp4": "ffmpeg"}
-    writer = writers.get(path.suffix.lower())
-    if writer is None:
-        raise ParameterError(f"animation file {path} must end in .gif or .mp4")
-    if not animation.writers.is_available(writer):
-        raise ParameterError(f"the {writer} movie writer is not available for {path.suffix}; "
-                             f"install it or use {'.gif' if writer == 'ffmpeg' else '.mp4'}")
-    fig = ring_snapshot(run, time=run.time[0])
-    ax = fig.axes[0]
-    scat_h, scat_a = ax.collections[0], ax.collections[1]
-    L = run.equilibrium.length
-    rows = range(0, run.time.size, every)
-
-    def frame(r):
-        ang = 2 * np.pi * np.mod(run.position[r], L) / L
-        xy = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-        scat_h.set_offsets(xy[~run.is_av])
-        scat_h.set_array(run.velocity[r, ~run.is_av])
-        scat_a.set_offsets(xy[run.is_av])
-        scat_a.set_array(run.velocity[r, run.is_av])
-        ax.set_title(f"t = {run.time[r]:.1f} s")
-        return scat_h, scat_a
-
-    anim = animation.FuncAnimation(fig, frame, frames=rows, blit=False)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    anim.save(path, writer=writer, fps=fps)
-    plt.close(fig)
-    return path
-
+    fig, (a, b) = new_figure(1, 2, width=DOUBLE, height=2.9)
+    sr = speed_range if speed_range is not None else _own_range(run)
+    time_space_diagram(run, ax=a, speed_range=sr, time_range=time_range)
+    velocity_profiles(run, ax=b, speed_range=sr, time_range=time_range, legend=False)
+    panel_label(a, "(a)", "speed on the ring")
+    panel_label(b, "(b)", "speed of every vehicle")
+    fig.legend(handles=_legend_handles(run), loc="outside lower center", ncols=3,
+               frameon=False)
+    fig.suptitle(run_title(run) if title is None else title, fontsize=8)
+    return fig
 

@@ -136,17 +136,31 @@ def _error_state(s, v, veh, xrow):
 
 @_JIT
 def _feedback(xd, kt, kx, u):
-    """``u = -K x_d`` with ``K`` transposed (``kt``, (2n, k)): the products run over contiguous
-    rows with k independent accumulators, summing sequentially in the state index."""
+    """``u = -K x_d`` with ``K`` transposed (``kt``, (2n, k)).
+
+    Each command is a sequential sum over the state index (the same order for any k, so the
+    results do not depend on the blocking); four commands are summed at once in registers,
+    which keeps four independent chains of additions in flight.
+    """
     k_av = u.shape[0]
-    for j in range(k_av):
-        kx[j] = 0.0
-    for c in range(xd.shape[0]):
-        xc = xd[c]
-        for j in range(k_av):
-            kx[j] += kt[c, j] * xc
-    for j in range(k_av):
-        u[j] = -kx[j]
+    m = xd.shape[0]
+    j = 0
+    while j + 4 <= k_av:
+        a0 = a1 = a2 = a3 = 0.0
+        for c in range(m):
+            xc = xd[c]
+            a0 += kt[c, j] * xc
+            a1 += kt[c, j + 1] * xc
+            a2 += kt[c, j + 2] * xc
+            a3 += kt[c, j + 3] * xc
+        u[j], u[j + 1], u[j + 2], u[j + 3] = -a0, -a1, -a2, -a3
+        j += 4
+    while j < k_av:
+        a0 = 0.0
+        for c in range(m):
+            a0 += kt[c, j] * xd[c]
+        u[j] = -a0
+        j += 1
 
 
 @_JIT

@@ -119,11 +119,18 @@ def settling_time(time, velocity, t0, band=DEFAULT_BAND, v_eq=None):
     if t0 > t[-1]:
         raise ParameterError(f"t0 = {t0:.6g} s is after the last logged time {t[-1]:.6g} s")
 
+    if v_eq is not None:
+        v_eq = validate.number("v_eq", v_eq, "m/s")
+    return _settling(t, v, t0, band, v_eq)
+
+
+def _settling(t, v, t0, band, v_eq):
+    """:func:`settling_time` on validated arrays."""
     with np.errstate(invalid="ignore"):
-        inside = speed_spread(v) <= band
+        mean = v.mean(axis=1)
+        inside = np.abs(v - mean[:, None]).max(axis=1) <= band
         if v_eq is not None:
-            v_eq = validate.number("v_eq", v_eq, "m/s")
-            inside &= np.abs(v.mean(axis=1) - v_eq) <= band
+            inside &= np.abs(mean - v_eq) <= band
     outside = ~inside & (t >= t0)  # NaN rows count as outside the band
     if not outside.any():
         return 0.0, True
@@ -175,6 +182,13 @@ def lq_cost(time, spacing_error, velocity_error, av_accel, gamma):
     per_sample = (g[0] * np.sum(es ** 2, axis=1) + g[1] * np.sum(ev ** 2, axis=1)
                   + g[2] * np.sum(ua ** 2, axis=1))
     return float(np.sum(np.diff(t) * per_sample[:-1]))
+
+
+def _log_every(t, dt):
+    """Steps between logged rows (1 when unknown)."""
+    if dt is None or t.size < 2:
+        return 1
+    return max(1, int(round((t[1] - t[0]) / dt)))
 
 
 def summarise(time, velocity, out, eb_steps, t0, band=DEFAULT_BAND, v_eq=None, dt=None,
@@ -232,16 +246,20 @@ def summarise(time, velocity, out, eb_steps, t0, band=DEFAULT_BAND, v_eq=None, d
     eb = np.asarray(eb_steps)
     if eb.ndim != 1:
         raise ParameterError(f"eb_steps must be 1-dimensional, got shape {eb.shape}")
-    t = _time_axis(time)
+    t = np.asarray(time, dtype=float)
     v = np.asarray(velocity, dtype=float)
+    if t.ndim != 1 or v.ndim != 2 or v.shape[0] != t.size or t.size == 0:
+        raise ParameterError(f"time {t.shape} and velocity {v.shape} must be (T,) and (T, n)")
     if t0 is None:
         t0 = t[0]
     if noise:
         settling, settled = float("nan"), False
     else:
-        settling, settled = settling_time(t, v, t0, band, v_eq)
-    finite_rows = np.flatnonzero(np.all(np.isfinite(v), axis=1))
-    final_mean = float(v[finite_rows[-1]].mean()) if finite_rows.size else float("nan")
+        settling, settled = _settling(t, v, float(t0), float(band), v_eq)
+    last = min(int(o[OUT_STEPS]) // _log_every(t, dt), t.size - 1)
+    while last > 0 and not np.isfinite(v[last]).all():  # the rows after a stop are NaN
+        last -= 1
+    final_mean = float(v[last].mean()) if np.isfinite(v[last]).all() else float("nan")
     window = int(o[OUT_STEPS]) - int(burn_in)
     nan = float("nan")
     return {

@@ -9,6 +9,7 @@ benchmark feeds the same groups to its NumPy baseline.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +25,7 @@ from .scenario import Scenario
 
 __all__ = ["prepare", "Prepared", "MAX_EVENTS"]
 
-MAX_EVENTS = 65536
+MAX_EVENTS = 4096
 """Event rows kept per run (the total count is reported even beyond this)."""
 
 
@@ -63,8 +64,29 @@ class Prepared:
         return self.groups["out"]
 
 
+_vehicle_cache = OrderedDict()
+
+
 def _vehicles(scenario, human):
-    """``(Vehicles, hdv_params, tau)``: the vehicle group and what the run reports."""
+    """``(Vehicles, hdv_params, tau)``: the vehicle group and what the run reports.
+
+    Kept for the last scenarios by everything it depends on, so the runs of a sweep chunk that
+    differ only in their perturbation or noise share it (the kernel never writes these
+    arrays; the run gets copies of what it reports).
+    """
+    av, ring = scenario.av, scenario.ring
+    key = (scenario.n, scenario.hdv, av.tau, av.tau_spread, scenario.avs, human, av.spacing,
+           av.length, ring.v_eq, ring.length, scenario.limits.v_max)
+    hit = _vehicle_cache.get(key)
+    if hit is None:
+        hit = _vehicle_cache[key] = _build_vehicles(scenario, human)
+        while len(_vehicle_cache) > 32:
+            _vehicle_cache.popitem(last=False)
+    veh, params, tau = hit
+    return veh, {k: v.copy() for k, v in params.items()}, tau.copy()
+
+
+def _build_vehicles(scenario, human):
     from .groups import Vehicles
 
     n, k, is_av = scenario.n, scenario.k, scenario.is_av

@@ -201,13 +201,13 @@ def _run_pending(sweep, work, pending, records, options, reused):
     ex = options["executor"]
     own = ex is None
     try:
-        keys, gains, runnable, designs = _design(sweep, pending, record)
-        if not runnable:
-            return ran, sim_time, designs, "none (every pending run failed its design)"
-        if own:
+        if own:  # a local pool starts in the background while the driver designs
             ex = make_executor(options["workers"], options["scheduler"],
                                options["dask_local"], initializer=warm_up, preload=PRELOAD,
                                timeout=options["timeout"], dashboard=options["dashboard"])
+        keys, gains, runnable, designs = _design(sweep, pending, record)
+        if not runnable:
+            return ran, sim_time, designs, "none (every pending run failed its design)"
         size = options["chunksize"] or max(1, min(32, math.ceil(len(runnable) /
                                                                 (4 * ex.workers))))
         tasks = _tasks(sweep, runnable, keys, gains, size, options["trajectories"])

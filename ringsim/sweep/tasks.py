@@ -25,9 +25,10 @@ __all__ = ["Chunk", "run_chunk", "plan_designs", "warm_up", "PRELOAD", "DESIGN_D
 #: Sections whose keys can change a design (n, AV ids, drivers, v*, γ).
 DESIGN_DOMAINS = frozenset({"ring", "hdv", "av", "limits"})
 
-#: Modules a local pool's forkserver imports before forking workers.
+#: Modules a local pool's forkserver imports before forking workers (the last one runs a tiny
+#: simulation, so the compiled kernel is loaded once, before the fork).
 PRELOAD = ("numba", "scipy.linalg", "h5py", "ringsim.sim", "ringsim.sim._kernel",
-           "ringsim.sweep.tasks")
+           "ringsim.sweep.tasks", "ringsim.sweep._preload")
 
 
 @dataclass(frozen=True, eq=False)
