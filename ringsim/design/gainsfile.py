@@ -15,13 +15,39 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ResultFileError
-from ..io.hdf5 import (add_dataset, as_str, atomic_h5, open_checked, read_array, read_attr,
-                       write_root_attrs)
+from ..io.hdf5 import (COMMON_ATTRIBUTES, FileItem, add_dataset, as_str, atomic_h5, open_checked,
+                       read_array, read_attr, write_root_attrs)
 
-__all__ = ["write_gains", "read_gains", "Gains"]
+__all__ = ["write_gains", "read_gains", "Gains", "LAYOUT"]
 
 FORMAT = "ringsim-gains"
 FORMAT_VERSION = 1
+
+_A, _D = "attribute", "dataset"
+#: Every item of the gains file.
+LAYOUT = COMMON_ATTRIBUTES + (
+    FileItem("n", _A, (), "1", "int64", "ring size"),
+    FileItem("avs", _A, (), "1", "int64[]", "AV ids (rows of K)"),
+    FileItem("alpha1", _A, (), "1/s^2", "float64", "linear HDV coefficient α1"),
+    FileItem("alpha2", _A, (), "1/s", "float64", "linear HDV coefficient α2"),
+    FileItem("alpha3", _A, (), "1/s", "float64", "linear HDV coefficient α3"),
+    FileItem("gamma", _A, (), "1/m^2, s^2/m^2, s^4/m^2", "float64[3]", "weights (γs, γv, γu)"),
+    FileItem("method", _A, (), "1", "string", "riccati | lmi"),
+    FileItem("J", _A, (), "s^3/m^2", "float64", "J2 = −(squared H2 norm)"),
+    FileItem("h2_squared", _A, (), "s^3/m^2", "float64", "the squared H2 norm"),
+    FileItem("max_real_pole", _A, (), "1/s", "float64", "largest real part of the reduced "
+             "closed-loop poles"),
+    FileItem("drivers, v_eq, s_eq, hdv_<param>", _A, (), "model units", "", "how the "
+             "coefficients were obtained (linear, or the HDV model and its equilibrium)"),
+    FileItem("av", _D, ("av",), "1", "int64", "AV id (1-based), row of K"),
+    FileItem("state", _D, ("state",), "1", "int64", "state index 1..2n: spacing errors of "
+             "vehicles 1..n, then speed errors"),
+    FileItem("K", _D, ("av", "state"), "1/s^2 (spacing columns), 1/s (speed columns)",
+             "float64", "full-state gain, u = −K x"),
+    FileItem("poles_real", _D, ("pole",), "1/s", "float64", "real parts of the reduced "
+             "closed-loop poles"),
+    FileItem("poles_imag", _D, ("pole",), "rad/s", "float64", "imaginary parts"),
+)
 
 
 def write_gains(path, design, force=False, **inputs):

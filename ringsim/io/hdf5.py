@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
@@ -28,10 +29,50 @@ from ..errors import ResultFileError
 from .atomic import atomic_path, file_kind
 
 __all__ = ["atomic_h5", "write_root_attrs", "add_dataset", "check_format", "open_checked",
-           "as_str", "read_attr", "read_array", "read_json_attr", "FILTERS"]
+           "as_str", "read_attr", "read_array", "read_json_attr", "FILTERS", "FileItem",
+           "COMMON_ATTRIBUTES"]
 
 #: Storage options of every non-scalar dataset: chunked with the fletcher32 checksum.
 FILTERS = {"fletcher32": True}
+
+
+@dataclass(frozen=True)
+class FileItem:
+    """One entry of a file format's layout table (the documentation is generated from them).
+
+    Attributes
+    ----------
+    name : str
+        Path in the file (``"position"``, ``"metrics/lq_cost"``); for an attribute its name.
+    kind : {"attribute", "dataset", "group"}
+    dims : tuple of str
+        Dimension names of a dataset (``("time", "vehicle")``); ``()`` for scalars.
+    units : str
+        The ``units`` attribute (``"1"``: dimensionless, an id or a label).
+    dtype : str
+        ``"float64"``, ``"int64"``, ``"int8"``, ``"string"``, ``"json"``, …
+    description : str
+    when : str
+        When the item is present (empty: always).
+    """
+
+    name: str
+    kind: str
+    dims: tuple
+    units: str
+    dtype: str
+    description: str
+    when: str = ""
+
+
+#: Root attributes of every ringsim file.
+COMMON_ATTRIBUTES = (
+    FileItem("format", "attribute", (), "1", "string", "the file format (ringsim-run, …)"),
+    FileItem("format_version", "attribute", (), "1", "int64", "version of the format"),
+    FileItem("software", "attribute", (), "1", "string", '"ringsim"'),
+    FileItem("software_version", "attribute", (), "1", "string", "ringsim version"),
+    FileItem("created", "attribute", (), "1", "string", "UTC ISO 8601 time of writing"),
+)
 
 
 @contextlib.contextmanager

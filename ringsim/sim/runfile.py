@@ -1,52 +1,10 @@
 """The run file: one simulated :class:`~ringsim.sim.simulation.Run` in HDF5 (``ringsim run -o``).
 
-Layout (every dataset has a ``units`` attribute; ``1`` = dimensionless or an id; every
-non-scalar dataset carries HDF5's fletcher32 checksum, so damage is detected on read)::
-
-    /                        root attributes
-      format = "ringsim-run", format_version = 2, software = "ringsim", software_version,
-      created (UTC ISO 8601), scenario (the full scenario as TOML text, see
-      ringsim.sim.scenariofile.scenario_to_toml), seed (of every random draw), n, avs (AV
-      ids), formation ("uniform" | "platoon" | "abnormal" | "none"), formation_method
-      (how the ids were chosen: "ids", "uniform", "platoon", "random", or the search
-      "exhaustive" | "greedy"), formation_J (J2 of a searched formation, NaN otherwise),
-      controller, status ("ok" | "collided"), message, v_eq [m/s], length [m], seeds (JSON:
-      the seed of every random stream)
-    time          (time)            [s]      dimension scale: logged times
-    vehicle       (vehicle)         [1]      dimension scale: vehicle ids 1..n
-    av            (av)              [1]      dimension scale: AV ids (rows of K, columns of
-                                             command)
-    position      (time, vehicle)   [m]      unwrapped, decreasing along the ring
-    velocity      (time, vehicle)   [m/s]
-    acceleration  (time, vehicle)   [m/s^2]  applied acceleration
-    spacing       (time, vehicle)   [m]      gap to the leader's rear bumper (vehicle i follows
-                                             i - 1; positions are fronts)
-    command       (time, av)        [m/s^2]  AV command u (NaN for controller "human")
-    is_av         (vehicle)         [1]      int8, 1 for AVs
-    s_eq          (vehicle)         [m]      equilibrium gap
-    vehicle_length (vehicle)        [m]      length of each vehicle (0: point masses)
-    hdv_<param>   (vehicle)         [model units]  drawn car-following parameter per vehicle
-                                             (hdv_alpha, hdv_beta, ...; NaN at controlled
-                                             AVs)
-    tau           (av)              [s]      actuator lag (NaN for controller "human")
-    emergency_braking_steps (vehicle) [1]    steps spent in emergency braking
-    state         (state)           [1]      dimension scale 1..2n (spacing errors of vehicles
-                                             1..n, then speed errors)   -- h2 / file only
-    K             (av, state)       [1/s^2 | 1/s]  gain of u = -K x(t - delay) -- h2 / file
-    acc_gain_spacing, acc_gain_speed, acc_gain_leader_speed (av)  [1/s^2], [1/s], [1/s]
-                                             ACC law coefficients           -- acc only
-    event         (event)           [1]      dimension scale 0..m-1
-    event_step    (event)           [1]      integration step of the event
-    event_time    (event)           [s]
-    event_vehicle (event)           [1]      vehicle id
-    event_kind    (event)           [1]      int8; flag_meanings "emergency_braking collision"
-    /metrics/                       scalar datasets: settling_time [s] (NaN: not settled or
-                                    not applicable), settled [1], settling_applicable [1],
-                                    lq_cost [1], lq_cost_rate [1/s], speed_std [m/s],
-                                    mean_speed [m/s], min_spacing [m], min_speed [m/s],
-                                    final_mean_speed [m/s], emergency_braking_steps [1],
-                                    collided [1], events [1], steps [1], settling_band [m/s],
-                                    settling_start [s], burn_in [s]
+Layout: :data:`ringsim.sim.runlayout.LAYOUT`, one entry per attribute, dataset and group
+(name, dimensions, units, type, meaning); every dataset carries its ``units`` and a
+``long_name``, labelled axes are dimension scales (``time``, ``vehicle``, ``av``, ``state``,
+``event``), every non-scalar numeric dataset carries HDF5's fletcher32 checksum, so damage is
+detected on read.
 
 Rows of a run stopped by a collision are NaN after the stop.  ``xarray.open_dataset(path,
 engine="h5netcdf")`` gives the root datasets with ``time`` and ``vehicle`` coordinates.
@@ -71,9 +29,11 @@ from ..io.hdf5 import (add_dataset, atomic_h5, open_checked, read_array, read_at
                        write_root_attrs)
 from ..presets import HDV_UNITS
 from .codes import EVENT_KINDS
+from .runlayout import ITEMS, LAYOUT
 from .scenariofile import scenario_from_dict, scenario_to_toml
 
-__all__ = ["write_run", "read_run", "run_metrics", "run_info", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["write_run", "read_run", "run_metrics", "run_info", "FORMAT", "FORMAT_VERSION",
+           "LAYOUT"]
 
 FORMAT = "ringsim-run"
 FORMAT_VERSION = 2
@@ -99,6 +59,15 @@ def _formation_kind(n, avs):
     from ..model.formation import classify
 
     return classify(n, avs) if avs else "none"
+
+
+def _put(group, name, data, item=None, **kwargs):
+    """Write dataset ``name`` with the units, dimensions and description of its layout item."""
+    item = item or ITEMS[name if group.name == "/" else f"{group.name.strip('/')}/{name}"]
+    # a dimension scale is not attached to itself
+    dims = item.dims if item.dims and item.dims != (name,) and np.ndim(data) else None
+    return add_dataset(group, name, data, item.units, dims=dims, description=item.description,
+                       **kwargs)
 
 
 def write_run(path, run, force=False):
@@ -129,60 +98,44 @@ def write_run(path, run, force=False):
                          formation_method=formation["method"], formation_J=formation["J"],
                          controller=s.av.controller, status=run.status, message=run.message,
                          v_eq=eq.v_eq, length=eq.length)
-        add_dataset(f, "time", run.time, "s", description="logged time")
-        add_dataset(f, "vehicle", run.vehicle.astype(np.int64), "1", description="vehicle id")
-        add_dataset(f, "av", avs, "1", description="AV id")
-        for name in ("time", "vehicle", "av"):
-            f[name].make_scale(name)
-        for name, units, text in _TRAJECTORIES:
-            add_dataset(f, name, getattr(run, name), units, dims=("time", "vehicle"),
-                        description=text)
-        add_dataset(f, "command", run.command, "m/s^2", dims=("time", "av"),
-                    description="AV command u (after saturation, before the actuator lag)")
-        add_dataset(f, "is_av", run.is_av.astype(np.int8), "1", dims=("vehicle",),
-                    description="1 for AVs, 0 for HDVs")
-        add_dataset(f, "s_eq", eq.s_eq, "m", dims=("vehicle",),
-                    description="equilibrium gap")
-        add_dataset(f, "vehicle_length", eq.lengths, "m", dims=("vehicle",),
-                    description="vehicle length (0: point masses)")
+        for name, data in (("time", run.time), ("vehicle", run.vehicle.astype(np.int64)),
+                           ("av", avs)):
+            _put(f, name, data).make_scale(name)
+        for name in ("position", "velocity", "acceleration", "spacing", "command"):
+            _put(f, name, getattr(run, name))
+        _put(f, "is_av", run.is_av.astype(np.int8))
+        _put(f, "s_eq", eq.s_eq)
+        _put(f, "vehicle_length", eq.lengths)
         for name, values in run.hdv_params.items():
             add_dataset(f, f"hdv_{name}", values, HDV_UNITS[name], dims=("vehicle",),
                         description=f"car-following parameter {name} ({s.hdv.model})")
-        add_dataset(f, "tau", run.tau, "s", dims=("av",), description="actuator lag")
-        add_dataset(f, "emergency_braking_steps", run.emergency_braking_steps, "1",
-                    dims=("vehicle",), description="integration steps in emergency braking")
+        _put(f, "tau", run.tau)
+        _put(f, "emergency_braking_steps", run.emergency_braking_steps)
         if run.K is not None:
-            add_dataset(f, "state", np.arange(1, 2 * run.n + 1, dtype=np.int64), "1",
-                        description="state index: 1..n spacing errors, n+1..2n speed errors")
-            f["state"].make_scale("state")
-            add_dataset(f, "K", run.K, "1/s^2 (spacing columns), 1/s (speed columns)",
-                        dims=("av", "state"), description="gain of u = -K x(t - delay)")
+            _put(f, "state", np.arange(1, 2 * run.n + 1, dtype=np.int64)).make_scale("state")
+            _put(f, "K", run.K)
         if run.acc_gain is not None:
-            for j, (name, units) in enumerate(_ACC_TERMS):
-                add_dataset(f, name, run.acc_gain[:, j], units, dims=("av",),
-                            description="ACC law u = c_s s~_i + c_v v~_i + c_l v~_(i-1)")
-        ev = run.events
-        add_dataset(f, "event", np.arange(len(ev), dtype=np.int64), "1",
-                    description="event number")
-        f["event"].make_scale("event")
-        add_dataset(f, "event_step", np.array([e.step for e in ev], dtype=np.int64), "1",
-                    dims=("event",), description="integration step")
-        add_dataset(f, "event_time", np.array([e.time for e in ev], dtype=float), "s",
-                    dims=("event",))
-        add_dataset(f, "event_vehicle", np.array([e.vehicle for e in ev], dtype=np.int64),
-                    "1", dims=("event",), description="vehicle id")
-        kind = add_dataset(f, "event_kind", np.array([EVENT_KINDS.index(e.kind) for e in ev],
-                                                     dtype=np.int8), "1", dims=("event",))
-        kind.attrs["flag_values"] = np.arange(len(EVENT_KINDS), dtype=np.int8)
-        kind.attrs["flag_meanings"] = " ".join(EVENT_KINDS)
+            for j, (name, _) in enumerate(_ACC_TERMS):
+                _put(f, name, run.acc_gain[:, j])
+        _write_events(f, run.events)
         g = f.create_group("metrics")
-        for name, units in _METRIC_UNITS.items():
+        for name in _METRIC_UNITS:
             value = run.metrics[name]
-            value = np.int8(value) if name in _BOOL_METRICS else value
-            add_dataset(g, name, value, units)
-        add_dataset(g, "settling_band", s.metrics.settling_band, "m/s")
-        add_dataset(g, "settling_start", s.settling_start, "s")
-        add_dataset(g, "burn_in", s.metrics.burn_in, "s")
+            _put(g, name, np.int8(value) if name in _BOOL_METRICS else value)
+        _put(g, "settling_band", s.metrics.settling_band)
+        _put(g, "settling_start", s.settling_start)
+        _put(g, "burn_in", s.metrics.burn_in)
+
+
+def _write_events(f, ev):
+    _put(f, "event", np.arange(len(ev), dtype=np.int64)).make_scale("event")
+    _put(f, "event_step", np.array([e.step for e in ev], dtype=np.int64))
+    _put(f, "event_time", np.array([e.time for e in ev], dtype=float))
+    _put(f, "event_vehicle", np.array([e.vehicle for e in ev], dtype=np.int64))
+    kind = _put(f, "event_kind", np.array([EVENT_KINDS.index(e.kind) for e in ev],
+                                          dtype=np.int8))
+    kind.attrs["flag_values"] = np.arange(len(EVENT_KINDS), dtype=np.int8)
+    kind.attrs["flag_meanings"] = " ".join(EVENT_KINDS)
 
 
 def _open(path):

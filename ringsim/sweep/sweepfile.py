@@ -53,8 +53,8 @@ import h5py
 import numpy as np
 
 from ..errors import ResultFileError
-from ..io.hdf5 import (add_dataset, as_str, atomic_h5, open_checked, read_array, read_attr,
-                       read_json_attr, write_root_attrs)
+from ..io.hdf5 import (COMMON_ATTRIBUTES, FileItem, add_dataset, as_str, atomic_h5, open_checked,
+                       read_array, read_attr, read_json_attr, write_root_attrs)
 from ..presets import HDV_UNITS
 from ..sim.scenario import SECTION_CLASSES
 from ..sim.scenariofile import scenario_to_toml
@@ -62,12 +62,45 @@ from .axes import canonical_json
 from .records import METRICS, TEXT_FIELDS
 
 __all__ = ["write_sweep", "read_sweep", "sweep_table", "read_trajectory", "SweepData", "FORMAT",
-           "FORMAT_VERSION", "key_units"]
+           "FORMAT_VERSION", "key_units", "LAYOUT"]
 
 FORMAT = "ringsim-sweep"
 FORMAT_VERSION = 2
 STATUSES = ("ok", "collided", "failed")
 #: Columns new in format version 2 and their value when reading a version-1 file.
+_DTYPE = {"float": "float64", "bool": "int8", "int": "int64"}
+#: Every item of the sweep file (the table's metric and text columns come from
+#: :mod:`ringsim.sweep.records`, the one definition the writer uses too).
+LAYOUT = COMMON_ATTRIBUTES + (
+    FileItem("description", "attribute", (), "1", "string", "the sweep's description"),
+    FileItem("sweep", "attribute", (), "1", "string", "the sweep file's TOML text"),
+    FileItem("sweep_hash", "attribute", (), "1", "string", "SHA-256 of the definition"),
+    FileItem("base_scenario", "attribute", (), "1", "string", "the resolved base scenario "
+             "(TOML)"),
+    FileItem("axes", "attribute", (), "1", "json", "the axis keys, in order"),
+    FileItem("n_runs", "attribute", (), "1", "int64", "number of runs"),
+    FileItem("executor", "attribute", (), "1", "string", "where the runs executed"),
+    FileItem("summary", "attribute", (), "1", "json", "per-formation statistics, wins and "
+             "paired comparisons (ringsim.sweep.summary)"),
+    FileItem("run", "dataset", ("run",), "1", "int64", "expansion index 0..N-1 (dimension "
+             "scale; rows in this order)"),
+    FileItem("run_id", "dataset", ("run",), "1", "string", "stable id of the point"),
+    FileItem("<axis key>", "dataset", ("run",), "unit of the key", "int64 | float64 | int8 | "
+             "string", "the swept value, one dataset per axis named as the axis; a named axis "
+             "holds the variant name; arrays and tables as JSON text (attribute encoding = "
+             "json)"),
+    *(FileItem(name, "dataset", ("run",), "1", "string", text) for name, text in TEXT_FIELDS),
+    *(FileItem(name, "dataset", ("run",), units, _DTYPE[kind], text)
+      for name, units, kind, text in METRICS),
+    FileItem("timing/sim_time", "dataset", ("run",), "s", "float64", "time the worker spent "
+             "on the run (differs between executions, so it is kept out of the table)"),
+    FileItem("runs/<run_id>/position", "dataset", ("time", "vehicle"), "m", "float64",
+             "unwrapped position, with time [s] and vehicle [1] dimension scales",
+             "--save-trajectories"),
+    FileItem("runs/<run_id>/velocity", "dataset", ("time", "vehicle"), "m/s", "float64",
+             "speed", "--save-trajectories"),
+)
+
 _NEW_IN_2 = {"final_mean_speed": np.nan, "settling_applicable": True, "lq_cost_rate": np.nan,
              "speed_std": np.nan, "mean_speed": np.nan, "formation_J": np.nan,
              "formation_method": ""}
