@@ -49,10 +49,12 @@ _EXPORTS = {
     "sim.controller": ["design_gain"],
     "sim.metrics": ["settling_time", "lq_cost"],
     "sim.runfile": ["write_run", "read_run", "run_metrics"],
+    "sim.fcd": ["write_fcd"],
     "sweep.definition": ["Sweep"],
     "sweep.parsing": ["load_sweep", "sweep_from_text"],
     "sweep.driver": ["run_sweep", "SweepOutcome"],
     "sweep.sweepfile": ["read_sweep", "sweep_table", "SweepData"],
+    "sweep.ranking": ["rank_formations", "Ranking", "write_ranking", "read_ranking"],
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 

@@ -18,7 +18,7 @@ from ._common import OneLineParser, emit
 
 __all__ = ["main"]
 
-_COMMAND_MODULES = ("design", "studies", "run", "sweep", "plot")
+_COMMAND_MODULES = ("design", "studies", "run", "sweep", "ranking", "plot", "export")
 
 
 def build_parser():

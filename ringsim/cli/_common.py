@@ -166,16 +166,30 @@ def _jsonable(obj):
     return obj
 
 
-def _format_value(v):
+def _format_number(v):
+    """A float with the digits it means: 6 significant digits, no float noise."""
+    if v == 0 or not math.isfinite(v):
+        return f"{v:g}"
+    return f"{v:.6g}"
+
+
+def _format_value(v, depth=1):
+    """Text of a value in the key/value table; nested tables are indented one level more
+    than their parent key."""
+    pad = "    " * depth
+    if isinstance(v, bool):
+        return str(v)
     if isinstance(v, float):
-        return f"{v:.6g}"
+        return _format_number(v)
     if isinstance(v, list):
         if v and isinstance(v[0], list):
-            return "\n" + "\n".join("    " + "  ".join(_format_value(x).rjust(10) for x in row)
-                                    for row in v)
-        return ", ".join(_format_value(x) for x in v)
+            return "\n" + "\n".join(pad + "  ".join(_format_value(x, depth + 1).rjust(10)
+                                                    for x in row) for row in v)
+        return ", ".join(_format_value(x, depth + 1) for x in v)
     if isinstance(v, dict):
-        return "\n" + "\n".join(f"    {k}: {_format_value(x)}" for k, x in v.items())
+        width = max((len(str(k)) for k in v), default=0)
+        return "\n" + "\n".join(f"{pad}{str(k).ljust(width)}  {_format_value(x, depth + 1)}"
+                                 for k, x in v.items())
     if v is None:
         return "-"
     return str(v)

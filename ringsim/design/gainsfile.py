@@ -51,15 +51,27 @@ LAYOUT = COMMON_ATTRIBUTES + (
 
 
 def write_gains(path, design, force=False, **inputs):
-    """Write a :class:`~ringsim.linear.CooperativeDesign` to ``path`` (HDF5, atomic).
+    """Write a :class:`~ringsim.design.h2.CooperativeDesign` to ``path`` (HDF5, atomic).
+
+    The layout is :data:`LAYOUT` (format ``ringsim-gains``); a scenario reads the file with
+    ``av.controller = "file"``.
 
     Parameters
     ----------
+    path : str or Path
+        The file to write (a temporary file renamed when complete).
     design : CooperativeDesign
+        The result of :func:`~ringsim.design.h2.cooperative_gain`.
     force : bool
         Overwrite an existing file.
     **inputs
-        Further design inputs stored as root attributes (e.g. the HDV model and equilibrium).
+        Further design inputs stored as root attributes (e.g. the HDV model and equilibrium);
+        ``None`` values are dropped.
+
+    Raises
+    ------
+    ResultFileError
+        ``path`` exists and ``force`` is false, or is not a regular file.
     """
     ring = design.ring
     with atomic_h5(path, force=force) as f:
@@ -88,8 +100,11 @@ class Gains:
     Attributes
     ----------
     K : ndarray, shape (k, 2n)
+        Full-state gain of ``u = −K x`` [1/s² on spacing columns, 1/s on speed columns].
     n : int
+        Ring size.
     avs : tuple of int
+        AV ids (1-based), the rows of ``K``.
     attrs : dict
         Every root attribute (design inputs).
     """
@@ -102,6 +117,11 @@ class Gains:
 
 def read_gains(path):
     """Read a gains file written by :func:`write_gains`, checked against the format.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file of format ``ringsim-gains``.
 
     Returns
     -------

@@ -99,18 +99,36 @@ class FormationGrid:
         return self._extreme("worst")
 
     def extreme_J(self, which):
-        """J of the best or worst class ``(na, nb, ns)`` [s³/m²] (NaN if undefined)."""
+        """J of the best or worst class ``(na, nb, ns)`` [s³/m²] (NaN if undefined).
+
+        Parameters
+        ----------
+        which : {"best", "worst"}
+            The class of largest or of smallest J.
+        """
         idx = self._extreme(which)
         J = np.take_along_axis(self.J, np.maximum(idx, 0)[..., None], axis=-1)[..., 0]
         return np.where(idx < 0, np.nan, J)
 
     def extreme_kinds(self, which):
-        """Kind of the best or worst class per point ``(na, nb, ns)`` (``"undefined"`` if none)."""
+        """Kind of the best or worst class per point ``(na, nb, ns)`` (``"undefined"`` if none).
+
+        Parameters
+        ----------
+        which : {"best", "worst"}
+            The class of largest or of smallest J.
+        """
         kinds = np.array(self.kinds + ("undefined",), dtype=object)
         return kinds[self._extreme(which)]
 
     def kind_counts(self, which):
-        """``{kind: count}`` of the best or worst class over the grid."""
+        """``{kind: count}`` of the best or worst class over the grid.
+
+        Parameters
+        ----------
+        which : {"best", "worst"}
+            The class of largest or of smallest J.
+        """
         kinds = self.extreme_kinds(which)
         counts = {kind: int((kinds == kind).sum()) for kind in KINDS}
         if (kinds == "undefined").any():
@@ -118,7 +136,13 @@ class FormationGrid:
         return counts
 
     def kind_shares(self, which):
-        """``{kind: share}`` (fractions summing to 1) of the best or worst class."""
+        """``{kind: share}`` (fractions summing to 1) of the best or worst class.
+
+        Parameters
+        ----------
+        which : {"best", "worst"}
+            The class of largest or of smallest J.
+        """
         counts = self.kind_counts(which)
         total = sum(counts.values())
         return {kind: c / total for kind, c in counts.items()}

@@ -164,7 +164,17 @@ class MixedRing:
         return m
 
     def with_avs(self, avs):
-        """The same drivers with another formation."""
+        """The same drivers with another formation.
+
+        Parameters
+        ----------
+        avs : iterable of int
+            AV ids of the new ring (1-based; may be empty).
+
+        Returns
+        -------
+        MixedRing
+        """
         return MixedRing(self.n, avs, self.alpha1, self.alpha2, self.alpha3)
 
     # -- full model --------------------------------------------------------------------
@@ -202,7 +212,15 @@ class MixedRing:
         return np.vstack([np.zeros((self.n, self.n)), np.eye(self.n)])
 
     def weights(self, gamma_s, gamma_v):
-        """``Q = diag(γ_s 1_n, γ_v 1_n)`` ``(2n, 2n)``."""
+        """``Q = diag(γ_s 1_n, γ_v 1_n)`` ``(2n, 2n)``.
+
+        Parameters
+        ----------
+        gamma_s : float
+            Spacing weight γ_s [1/m²].
+        gamma_v : float
+            Speed weight γ_v [s²/m²].
+        """
         return np.diag(np.r_[np.full(self.n, gamma_s), np.full(self.n, gamma_v)])
 
     # -- reduced model -----------------------------------------------------------------
@@ -224,12 +242,31 @@ class MixedRing:
         return A_r, B_r, H_r
 
     def reduce_weight(self, Q):
-        """``Q_r = Tᵀ Q T``."""
+        """``Q_r = Tᵀ Q T``.
+
+        Parameters
+        ----------
+        Q : numpy.ndarray
+            Full-state weight ``(2n, 2n)``.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(2n−1, 2n−1)``.
+        """
         T, _ = reduction(self.n)
         return T.T @ Q @ T
 
     def reduced_weight(self, gamma_s, gamma_v):
-        """``Q_r = Tᵀ diag(γ_s 1_n, γ_v 1_n) T`` ``(2n−1, 2n−1)``, without forming ``Q``."""
+        """``Q_r = Tᵀ diag(γ_s 1_n, γ_v 1_n) T`` ``(2n−1, 2n−1)``, without forming ``Q``.
+
+        Parameters
+        ----------
+        gamma_s : float
+            Spacing weight γ_s [1/m²].
+        gamma_v : float
+            Speed weight γ_v [s²/m²].
+        """
         n = self.n
         Q_r = np.zeros((2 * n - 1, 2 * n - 1))
         Q_r[: n - 1, : n - 1] = gamma_s * (np.eye(n - 1) + 1.0)  # the eliminated spacing

@@ -124,12 +124,35 @@ class SetFunction:
         return value
 
     def value_or_nan(self, avs):
-        """Like :meth:`__call__` but NaN where J is undefined."""
+        """Like :meth:`__call__` but NaN where J is undefined.
+
+        Parameters
+        ----------
+        avs : iterable of int
+            AV ids (1-based; may be empty).
+
+        Returns
+        -------
+        float
+            J [s³/m²], or NaN where the design fails (e.g. an unstable all-human ring).
+        """
         return self.value(mask_of(self._ids(avs)))[0]
 
     def value(self, mask):
         """``(J, None)`` or ``(nan, reason)`` of the AV set of bit mask ``mask``; cached per
-        rotation class."""
+        rotation class.
+
+        Parameters
+        ----------
+        mask : int
+            Bit mask of the AV set: bit ``i − 1`` set ⇔ vehicle ``i`` is an AV
+            (:func:`ringsim.model.formation.mask_of`).
+
+        Returns
+        -------
+        tuple
+            ``(J [s³/m²], None)``, or ``(nan, reason)`` where the design fails.
+        """
         key = rotation_key(mask, self.n)
         if key not in self._values:
             try:
@@ -161,7 +184,18 @@ class SetFunction:
 
     def poles(self, avs):
         """Reduced closed-loop poles ``(2n−1,)`` [1/s] (ACC loop for J1, optimal loop for
-        J2, the open all-human loop for the empty set)."""
+        J2, the open all-human loop for the empty set).
+
+        Parameters
+        ----------
+        avs : iterable of int
+            AV ids (1-based; may be empty).
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex poles ``(2n−1,)`` [1/s].
+        """
         ring = self.ring.with_avs(self._ids(avs))
         if self.objective == "J1":
             return np.linalg.eigvals(acc_reduced(ring, self.ks, self.kv))

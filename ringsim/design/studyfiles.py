@@ -51,6 +51,22 @@ def write_formation_grid(path, grid, force=False):
 
     The axes ``alpha``, ``beta``, ``s_eq``, ``class`` and ``av_slot`` are dimension scales;
     every dataset has a ``units`` attribute; the inputs are root attributes.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write (atomically: a temporary file renamed when complete).
+    grid : FormationGrid
+        The result of :func:`~ringsim.design.grid.formation_grid`.
+    force : bool
+        Overwrite an existing file.
+
+    Raises
+    ------
+    ParameterError
+        ``grid`` is not a :class:`FormationGrid`.
+    ResultFileError
+        ``path`` exists and ``force`` is false, or is not a regular file.
     """
     if not isinstance(grid, FormationGrid):
         raise ParameterError(f"grid must be a FormationGrid, got {type(grid).__name__}")
@@ -92,6 +108,20 @@ def read_formation_grid(path):
 
     Every dataset is checked against the layout (type and shape); a damaged or foreign file
     is a :class:`~ringsim.errors.ResultFileError` naming what is wrong.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file of format ``ringsim-formation-grid``.
+
+    Returns
+    -------
+    FormationGrid
+
+    Raises
+    ------
+    ResultFileError
+        Not such a file, or a damaged or foreign dataset (named).
     """
     with open_checked(path, GRID_FORMAT, "formation-grid file") as f:
         where = str(path)
@@ -115,6 +145,24 @@ def write_size_study(path, study, force=False, **attrs):
 
     ``attrs`` are further root attributes (e.g. the car-following model the drivers were
     linearised from); ``None`` values are dropped.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write (atomically).
+    study : SizeStudy
+        The result of :func:`~ringsim.design.grid.size_study`.
+    force : bool
+        Overwrite an existing file.
+    **attrs
+        Further root attributes; ``None`` values are dropped.
+
+    Raises
+    ------
+    ParameterError
+        ``study`` is not a :class:`SizeStudy`.
+    ResultFileError
+        ``path`` exists and ``force`` is false, or is not a regular file.
     """
     if not isinstance(study, SizeStudy):
         raise ParameterError(f"study must be a SizeStudy, got {type(study).__name__}")
@@ -133,7 +181,22 @@ def write_size_study(path, study, force=False, **attrs):
 
 
 def read_size_study(path):
-    """Read a file written by :func:`write_size_study` into a :class:`SizeStudy`."""
+    """Read a file written by :func:`write_size_study` into a :class:`SizeStudy`.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file of format ``ringsim-size-study``.
+
+    Returns
+    -------
+    SizeStudy
+
+    Raises
+    ------
+    ResultFileError
+        Not such a file, or a damaged or foreign dataset (named).
+    """
     with open_checked(path, SIZE_FORMAT, "size-study file") as f:
         where = str(path)
         k = read_array(f, "k", "iu", (None,), where)

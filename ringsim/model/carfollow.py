@@ -77,6 +77,13 @@ class _Model:
     def linear_coefficients(self, v_eq=None, s_eq=None):
         """Linear coefficients at the equilibrium given by ``v_eq`` [m/s] or ``s_eq`` [m].
 
+        Parameters
+        ----------
+        v_eq : float or array, optional
+            Equilibrium speed v* [m/s], ``0 < v_eq <`` the free speed.
+        s_eq : float or array, optional
+            Equilibrium spacing s* [m]; give exactly one of ``v_eq`` and ``s_eq``.
+
         Returns
         -------
         LinearCoefficients
@@ -102,7 +109,18 @@ class _Model:
         return v, s
 
     def kernel_parameters(self, n):
-        """Per-vehicle parameter table ``(n, 6)`` in the column order the kernel reads."""
+        """Per-vehicle parameter table ``(n, 6)`` in the column order the kernel reads.
+
+        Parameters
+        ----------
+        n : int
+            Number of vehicles (rows); scalar parameters are broadcast to every row.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(n, 6)``: the model's fields in declaration order, zero-padded.
+        """
         cols = [np.broadcast_to(np.asarray(getattr(self, f.name), dtype=float), (n,))
                 for f in fields(self)]
         table = np.zeros((n, _PARAMS_PER_VEHICLE))
@@ -110,7 +128,24 @@ class _Model:
         return table
 
     def nominal_partials(self, s, sdot, v, h=1e-6):
-        """Central finite-difference partials of :meth:`accel` (for checks) ``(F_s, F_ṡ, F_v)``."""
+        """Central finite-difference partials of :meth:`accel` (for checks) ``(F_s, F_ṡ, F_v)``.
+
+        Parameters
+        ----------
+        s : float or array
+            Spacing [m].
+        sdot : float or array
+            Relative speed ``ṡ = v_(i−1) − v_i`` [m/s].
+        v : float or array
+            Speed [m/s].
+        h : float
+            Finite-difference step, in the unit of each argument.
+
+        Returns
+        -------
+        tuple
+            ``(∂F/∂s [1/s²], ∂F/∂ṡ [1/s], ∂F/∂v [1/s])``.
+        """
         return ((self.accel(s + h, sdot, v) - self.accel(s - h, sdot, v)) / (2 * h),
                 (self.accel(s, sdot + h, v) - self.accel(s, sdot - h, v)) / (2 * h),
                 (self.accel(s, sdot, v + h) - self.accel(s, sdot, v - h)) / (2 * h))
@@ -160,16 +195,29 @@ class OVM(_Model):
 
     @property
     def v_limit(self):
+        """Free speed ``v_max`` [m/s]: equilibrium speeds must lie below it."""
         return self.v_max
 
     def desired_speed(self, s):
-        """Optimal velocity ``V(s)`` [m/s] for spacing ``s`` [m]."""
+        """Optimal velocity ``V(s)`` [m/s] for spacing ``s`` [m].
+
+        Parameters
+        ----------
+        s : float or array
+            Spacing [m].
+        """
         s = np.asarray(s, dtype=float)
         x = np.clip((s - self.s_st) / (self.s_go - self.s_st), 0.0, 1.0)
         return _scalar(0.5 * self.v_max * (1.0 - np.cos(np.pi * x)))
 
     def desired_speed_slope(self, s):
-        """``V'(s)`` [1/s]; zero outside ``(s_st, s_go)``."""
+        """``V'(s)`` [1/s]; zero outside ``(s_st, s_go)``.
+
+        Parameters
+        ----------
+        s : float or array
+            Spacing [m].
+        """
         s = np.asarray(s, dtype=float)
         width = self.s_go - self.s_st
         x = (s - self.s_st) / width
@@ -177,18 +225,50 @@ class OVM(_Model):
         return _scalar(np.where(inside, 0.5 * self.v_max * np.pi / width * np.sin(np.pi * x), 0.0))
 
     def accel(self, s, sdot, v):
-        """Acceleration ``F(s, ṡ, v)`` [m/s²]."""
+        """Acceleration ``F(s, ṡ, v)`` [m/s²].
+
+        Parameters
+        ----------
+        s : float or array
+            Spacing [m].
+        sdot : float or array
+            Relative speed ``ṡ = v_(i−1) − v_i`` [m/s].
+        v : float or array
+            Speed [m/s].
+        """
         return _scalar(self.alpha * (self.desired_speed(s) - np.asarray(v, dtype=float))
                        + self.beta * np.asarray(sdot, dtype=float))
 
     def equilibrium_spacing(self, v_eq):
-        """Spacing ``s*`` [m] at which ``V(s*) = v_eq``; ``0 < v_eq < v_max``."""
+        """Spacing ``s*`` [m] at which ``V(s*) = v_eq``; ``0 < v_eq < v_max``.
+
+        Parameters
+        ----------
+        v_eq : float or array
+            Equilibrium speed v* [m/s].
+
+        Raises
+        ------
+        ParameterError
+            ``v_eq`` outside ``(0, v_max)``.
+        """
         v = self._check_speed(v_eq)
         return _scalar(self.s_st + (self.s_go - self.s_st) / np.pi
                        * np.arccos(1.0 - 2.0 * v / self.v_max))
 
     def equilibrium_speed(self, s_eq):
-        """Speed ``V(s_eq)`` [m/s]; ``s_eq`` must lie strictly inside ``(s_st, s_go)``."""
+        """Speed ``V(s_eq)`` [m/s]; ``s_eq`` must lie strictly inside ``(s_st, s_go)``.
+
+        Parameters
+        ----------
+        s_eq : float or array
+            Equilibrium spacing s* [m].
+
+        Raises
+        ------
+        ParameterError
+            ``s_eq`` outside ``(s_st, s_go)``.
+        """
         s = np.asarray(s_eq, dtype=float)
         if not np.all(np.isfinite(s)) or np.any(s <= self.s_st) or np.any(s >= self.s_go):
             raise ParameterError(f"equilibrium spacing s_eq must be in (s_st, s_go) = "
@@ -200,7 +280,15 @@ class OVM(_Model):
         return f_s, self.beta + 0 * f_s, -self.alpha + 0 * f_s
 
     def string_stability_index(self, v_eq=None, s_eq=None):
-        """``ξ = α + 2β − 2 V'(s*)`` [1/s] (spec §2); ``ξ ≥ 0`` is string stable."""
+        """``ξ = α + 2β − 2 V'(s*)`` [1/s] (spec §2); ``ξ ≥ 0`` is string stable.
+
+        Parameters
+        ----------
+        v_eq : float or array, optional
+            Equilibrium speed v* [m/s].
+        s_eq : float or array, optional
+            Equilibrium spacing s* [m]; give exactly one of ``v_eq`` and ``s_eq``.
+        """
         v, s = self._equilibrium(v_eq, s_eq)
         return _scalar(self.alpha + 2 * self.beta - 2 * np.asarray(self.desired_speed_slope(s)))
 
@@ -238,21 +326,54 @@ class IDM(_Model):
 
     @property
     def v_limit(self):
+        """Free speed ``v0`` [m/s]: equilibrium speeds must lie below it."""
         return self.v0
 
     def accel(self, s, sdot, v):
-        """Acceleration ``F(s, ṡ, v)`` [m/s²]."""
+        """Acceleration ``F(s, ṡ, v)`` [m/s²].
+
+        Parameters
+        ----------
+        s : float or array
+            Spacing [m], > 0.
+        sdot : float or array
+            Relative speed ``ṡ = v_(i−1) − v_i`` [m/s].
+        v : float or array
+            Speed [m/s].
+        """
         s, sdot, v = (np.asarray(x, dtype=float) for x in (s, sdot, v))
         s_d = self.s0 + np.maximum(0.0, v * self.T - v * sdot / (2 * np.sqrt(self.a * self.b)))
         return _scalar(self.a * (1 - (v / self.v0) ** self.delta - (s_d / s) ** 2))
 
     def equilibrium_spacing(self, v_eq):
-        """Spacing ``s*`` [m] at which ``F(s*, 0, v_eq) = 0``; ``0 < v_eq < v0``."""
+        """Spacing ``s*`` [m] at which ``F(s*, 0, v_eq) = 0``; ``0 < v_eq < v0``.
+
+        Parameters
+        ----------
+        v_eq : float or array
+            Equilibrium speed v* [m/s].
+
+        Raises
+        ------
+        ParameterError
+            ``v_eq`` outside ``(0, v0)``.
+        """
         v = self._check_speed(v_eq)
         return _scalar((self.s0 + v * self.T) / np.sqrt(1 - (v / self.v0) ** self.delta))
 
     def equilibrium_speed(self, s_eq):
-        """Speed ``v*`` [m/s] at which ``F(s_eq, 0, v*) = 0``; needs ``s_eq > s0``."""
+        """Speed ``v*`` [m/s] at which ``F(s_eq, 0, v*) = 0``; needs ``s_eq > s0``.
+
+        Parameters
+        ----------
+        s_eq : float or array
+            Equilibrium spacing s* [m].
+
+        Raises
+        ------
+        ParameterError
+            ``s_eq <= s0``.
+        """
         s = np.asarray(s_eq, dtype=float)
         if not np.all(np.isfinite(s)) or np.any(s <= self.s0):
             raise ParameterError(f"equilibrium spacing s_eq must be > s0 = {_fmt(self.s0)} m, "
@@ -282,7 +403,30 @@ class IDM(_Model):
 
 
 def hdv_model(name, **params):
-    """Build a car-following model by name (``"ovm"`` or ``"idm"``) with keyword parameters."""
+    """Build a car-following model by name (``"ovm"`` or ``"idm"``) with keyword parameters.
+
+    Parameters
+    ----------
+    name : {"ovm", "idm"}
+        Model name (case-insensitive).
+    **params : float or array
+        Fields of :class:`OVM` or :class:`IDM` (the others keep their nominal values).
+
+    Returns
+    -------
+    OVM or IDM
+
+    Raises
+    ------
+    ParameterError
+        An unknown model or parameter name, or an invalid value.
+
+    Examples
+    --------
+    >>> import ringsim
+    >>> ringsim.hdv_model("ovm", alpha=0.5).linear_coefficients(v_eq=15.0).alpha2
+    1.4
+    """
     models = {"ovm": OVM, "idm": IDM}
     try:
         cls = models[str(name).lower()]

@@ -76,6 +76,22 @@ def classify(n, avs):
 
     k = 1 and k = n are uniform.  A formation that is both consecutive and evenly spread
     (k = 2 on n = 3, or k = n − 1) is called a platoon, the first rule of the spec.
+
+    Parameters
+    ----------
+    n : int
+        Ring size.
+    avs : iterable of int
+        AV ids (1-based, distinct, at least one).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    FormationError
+        Invalid ids.
     """
     g = gaps(n, avs)
     if len(g) <= 1 or len(g) == n:
@@ -138,7 +154,13 @@ class Formation:
         return Formation(self.n, canonical(self.n, self.avs))
 
     def rotate(self, r):
-        """The formation shifted by ``r`` positions along the ring."""
+        """The formation shifted by ``r`` positions along the ring.
+
+        Parameters
+        ----------
+        r : int
+            Shift in vehicle ids (any integer; taken modulo ``n``).
+        """
         return Formation(self.n, tuple((i - 1 + r) % self.n + 1 for i in self.avs))
 
     def mask(self):
@@ -152,7 +174,26 @@ class Formation:
 
 
 def platoon(n, k, start=1):
-    """Platoon of ``k`` consecutive AVs ``start, start+1, …`` (wrapping past ``n``)."""
+    """Platoon of ``k`` consecutive AVs ``start, start+1, …`` (wrapping past ``n``).
+
+    Parameters
+    ----------
+    n : int
+        Ring size (number of vehicles), >= 1.
+    k : int
+        Number of AVs, in 1..n.
+    start : int
+        Id of the first AV, in 1..n.
+
+    Returns
+    -------
+    Formation
+
+    Raises
+    ------
+    FormationError
+        ``n``, ``k`` or ``start`` out of range.
+    """
     n = _check_n(n)
     k = check_count(n, k)
     start = _check_start(n, start)
@@ -160,7 +201,26 @@ def platoon(n, k, start=1):
 
 
 def uniform(n, k, start=1):
-    """``k`` AVs spread as evenly as possible: ids ``start + ⌊j n / k⌋``, j = 0..k−1."""
+    """``k`` AVs spread as evenly as possible: ids ``start + ⌊j n / k⌋``, j = 0..k−1.
+
+    Parameters
+    ----------
+    n : int
+        Ring size (number of vehicles), >= 1.
+    k : int
+        Number of AVs, in 1..n.
+    start : int
+        Id of the first AV, in 1..n.
+
+    Returns
+    -------
+    Formation
+
+    Raises
+    ------
+    FormationError
+        ``n``, ``k`` or ``start`` out of range.
+    """
     n = _check_n(n)
     k = check_count(n, k)
     start = _check_start(n, start)
@@ -187,6 +247,13 @@ def rotation_classes(n, k):
     Every class has a member containing vehicle 1, so only those ``C(n−1, k−1)`` subsets are
     visited; a subset is kept when it is its own canonical form.
 
+    Parameters
+    ----------
+    n : int
+        Ring size (number of vehicles), >= 1.
+    k : int
+        Number of AVs, in 1..n.
+
     Returns
     -------
     list of tuple of int
@@ -203,7 +270,20 @@ def rotation_classes(n, k):
 
 
 def necklace_count(n, k):
-    """Number of rotation classes of k-subsets of an n-ring (Burnside's lemma)."""
+    """Number of rotation classes of k-subsets of an n-ring (Burnside's lemma).
+
+    Parameters
+    ----------
+    n : int
+        Ring size, >= 1.
+    k : int
+        Subset size, in 0..n.
+
+    Returns
+    -------
+    int
+        Equals ``len(rotation_classes(n, k))`` for ``k >= 1``.
+    """
     n = _check_n(n)
     k = check_count(n, k, minimum=0)
     g = math.gcd(n, k)

@@ -15,7 +15,7 @@ from matplotlib.lines import Line2D
 from .style import (CONTEXT_COLOUR, DOUBLE, FORMATION_MARKERS, OTHER_COLOURS, XI_CMAP,
                     formation_colour, formation_marker, new_figure, style, styled)
 
-__all__ = ["pole_map", "marginal_gains", "grid_classes", "size_study", "weights_text",
+__all__ = ["pole_map", "marginal_gains", "grid_classes", "size_study", "ranking", "weights_text",
            "drivers_text", "J_UNITS"]
 
 #: Units of the objectives J1, J2 and of the marginal gains.
@@ -342,5 +342,49 @@ def size_study(study, ax=None):
         fig.legend(loc="outside lower center", ncols=2, frameon=False)
     else:
         ax.legend(frameon=False, ncols=2, loc="upper left", bbox_to_anchor=(1.01, 1))
+    style(ax)
+    return fig
+
+
+@styled
+def ranking(result, metric="lq_cost", ax=None):
+    """J2 against the simulator's mean ``metric`` for every formation of a ranking study.
+
+    The named formations (uniform, platoon, optimal, worst) in their colours and markers and
+    labelled, the random ones as one family; Spearman's ρ and its p-value in the title.
+
+    Parameters
+    ----------
+    result : Ranking
+        From :func:`ringsim.sweep.ranking.rank_formations` (or read from its file).
+    metric : {"lq_cost", "settling_time", "lq_cost_rate"}
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = (ax.figure, ax) if ax is not None else new_figure(height=2.8)
+    y = np.asarray(result.means[metric], dtype=float)
+    J = np.asarray(result.J2, dtype=float)
+    rnd = np.array([n.startswith("random") for n in result.names])
+    ax.scatter(J[rnd], y[rnd], s=14, marker=formation_marker("random"),
+               color=formation_colour("random"), lw=0.4, label="random formations")
+    for name, xj, yj in zip(result.names, J, y):
+        if name.startswith("random"):
+            continue
+        ax.scatter([xj], [yj], s=30, marker=formation_marker(name), color=formation_colour(name),
+                   edgecolors="k", linewidths=0.5, label=name, zorder=3)
+        ax.annotate(name, (xj, yj), xytext=(4, 3), textcoords="offset points", fontsize=6)
+    units = {"lq_cost": "[-]", "settling_time": "[s]", "lq_cost_rate": "[1/s]"}
+    ax.set_xlabel(f"J2 [{J_UNITS}] (higher is better)")
+    ax.set_ylabel(f"mean {metric.replace('_', ' ')} {units.get(metric, '')} (lower is better)")
+    c = result.correlations.get(metric, {})
+    rho = "-" if c.get("rho") is None else f"{c['rho']:.3f}"
+    p = "-" if c.get("p") is None else f"{c['p']:.2g}"
+    runs = len(result.positions) * max(1, len(result.noise_seeds))
+    ax.set_title(f"{len(result.names)} formations × {runs} runs: Spearman ρ = {rho} "
+                 f"(p = {p})", fontsize=7)
+    ax.legend(frameon=False, loc="upper left", bbox_to_anchor=(1.01, 1), fontsize=6)
     style(ax)
     return fig

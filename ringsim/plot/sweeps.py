@@ -211,7 +211,25 @@ def sweep_table_for_plot(data):
 
 
 def bands_for_plot(data):
-    """``{group: {metric: (x, mean, lo, hi)}}`` of a sweep with replicates, else None."""
+    """``{group: {metric: (x, mean, lo, hi)}}`` of a sweep with replicates, else None.
+
+    The bands are the 95 % confidence intervals of the mean over the replicates, per value of
+    the swept axis, read from the summary stored in the sweep file (spec §8a); pass them as
+    ``bands`` to :func:`sweep_comparison`.
+
+    Parameters
+    ----------
+    data : SweepData
+        From :func:`ringsim.sweep.sweepfile.read_sweep`.
+
+    Returns
+    -------
+    dict or None
+        Per group (formation) and metric, four arrays over the x values: ``x``, the mean and
+        the lower and upper ends of the interval (the mean where a single replicate leaves
+        the interval undefined); None when the sweep declares no replicates or its x values
+        are not numbers.
+    """
     x, _ = _sweep_layout(data)
     return _bands_of(data.summary, x)
 

@@ -1,0 +1,79 @@
+"""The ranking study: J2 of each formation against the nonlinear simulator's metrics."""
+
+import numpy as np
+import pytest
+from scipy.stats import spearmanr
+
+import ringsim as rs
+from ringsim import plot
+
+SCENARIO = {"ring": {"vehicles": 12}, "av": {"formation": "uniform", "count": 3},
+            "perturbation": [{"vehicle": 1, "start": 2.0}],
+            "integrator": {"horizon": 30.0}}
+
+
+@pytest.fixture(scope="module")
+def ranking():
+    return rs.rank_formations(rs.scenario_from_dict(SCENARIO), random=4, positions=(1, 2, 5),
+                              workers=1, progress=False)
+
+
+def test_formations_and_J2(ranking):
+    s = rs.scenario_from_dict(SCENARIO)
+    assert ranking.names[:4] == ("uniform", "platoon", "optimal", "worst")
+    assert len(ranking.names) == 8 and len({rs.Formation(12, a).canonical().avs
+                                            for a in ranking.avs[4:]}) == 4
+    ring = rs.design_gain(s).ring
+    for avs, J in zip(ranking.avs, ranking.J2):
+        assert J == pytest.approx(rs.cooperative_gain(ring.with_avs(avs), s.av.gamma).J,
+                                  rel=1e-12)
+    assert ranking.J2[2] == ranking.J2.max() and ranking.J2[3] == ranking.J2.min()
+
+
+def test_means_are_those_of_the_runs(ranking):
+    base = rs.scenario_from_dict(SCENARIO)
+    for j in (0, 5):
+        costs = []
+        for pos in ranking.positions:
+            run = rs.simulate(base.with_overrides([("av.ids", list(ranking.avs[j])),
+                                                   ("perturbation.1.vehicle", pos)]))
+            costs.append(run.metrics["lq_cost"])
+        assert ranking.means["lq_cost"][j] == pytest.approx(np.mean(costs), rel=1e-12)
+
+
+def test_correlations_are_spearman(ranking):
+    for m in ("lq_cost", "settling_time"):
+        ref = spearmanr(ranking.J2, ranking.means[m])
+        c = ranking.correlations[m]
+        assert c["rho"] == pytest.approx(ref.statistic, abs=1e-12)
+        assert c["p"] == pytest.approx(ref.pvalue, rel=1e-9)
+
+
+def test_file_round_trip_and_figure(ranking, tmp_path):
+    path = tmp_path / "rank.h5"
+    rs.write_ranking(path, ranking)
+    back = rs.read_ranking(path)
+    assert back.names == ranking.names and back.avs == ranking.avs
+    np.testing.assert_array_equal(back.J2, ranking.J2)
+    assert back.correlations == ranking.correlations
+    fig = plot.ranking(back)
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.texts]
+    assert labels == ["uniform", "platoon", "optimal", "worst"]
+    assert "Spearman" in ax.get_title() and "J2" in ax.get_xlabel()
+    offsets = ax.collections[0].get_offsets()
+    assert len(offsets) == 4  # the random family
+
+
+def test_cli_and_its_errors(tmp_path, cli):
+    import tomli_w
+
+    path = tmp_path / "s.toml"
+    path.write_text(tomli_w.dumps(SCENARIO))
+    code, out, err = cli("rank-formations", path, "--random", "1", "--positions", "1..2",
+                         "--workers", "1", "-o", tmp_path / "r.h5", "--plot",
+                         tmp_path / "r.png", "--json")
+    assert code == 0, err
+    assert (tmp_path / "r.h5").is_file() and (tmp_path / "r.png").is_file()
+    code, out, err = cli("rank-formations", path, "--noise-seeds", "0..2")
+    assert code == 2 and len(err.splitlines()) == 1 and "noise.sigma" in err
