@@ -41,7 +41,7 @@ CONNECT_TIMEOUT = 5.0
 _END = object()
 # Exceptions by which distributed reports lost tasks, a dead worker or scheduler.
 _DASK_LOST = ("CancelledError", "FutureCancelledError", "KilledWorker", "CommClosedError")
-_ADDRESS = re.compile(r"^(tcp|tls|inproc|ucx|ws|wss)://[^\s/:]+(:\d{1,5})?/?$")
+_ADDRESS = re.compile(r"^(tcp|tls)://[^\s/:]+(:\d{1,5})?/?$")
 
 
 def cpu_count():
@@ -264,9 +264,16 @@ class DaskExecutor:
         timeout = validate.number("connect timeout", timeout, "s", "positive")
         if address is not None and (not isinstance(address, str) or not _ADDRESS.match(address)):
             raise SweepError(f"--scheduler {str(address)[:60]!r} is not a Dask scheduler "
-                             f"address; write tcp://HOST:PORT (e.g. tcp://10.0.0.5:8786)")
+                             f"address; write tcp://HOST:PORT or tls://HOST:PORT (e.g. "
+                             f"tcp://10.0.0.5:8786)")
         self._cluster = self._client = None
         self.address = address
+        # distributed logs lost connections at ERROR level on stderr; the executor reports
+        # them as one SweepError instead
+        self._loggers = {name: logging.getLogger(name).level
+                         for name in ("distributed", "distributed.client", "tornado")}
+        for name in self._loggers:
+            logging.getLogger(name).setLevel(logging.CRITICAL)
         try:
             if address is None:
                 n = validate.positive_int("workers", workers if workers is not None
@@ -279,7 +286,7 @@ class DaskExecutor:
                 self._client = Client(self._cluster, timeout=timeout)
             else:
                 self._client = Client(address, timeout=timeout)
-        except (OSError, TimeoutError) as exc:
+        except Exception as exc:  # noqa: BLE001 - distributed raises many kinds here
             self.close()
             where = address or "the LocalCluster"
             raise SweepError(f"cannot connect to the Dask scheduler at {where} within "
@@ -343,6 +350,7 @@ class DaskExecutor:
 
     def close(self, cancel=False):
         import contextlib
+        import logging
 
         if self._client is not None:
             with contextlib.suppress(Exception):
@@ -351,6 +359,8 @@ class DaskExecutor:
             with contextlib.suppress(Exception):
                 self._cluster.close()
         self._client = self._cluster = None
+        for name, level in getattr(self, "_loggers", {}).items():
+            logging.getLogger(name).setLevel(level)
 
     def describe(self):
         if self.address:

@@ -18,7 +18,12 @@ import numpy as np
 from .errors import ParameterError
 
 __all__ = ["type_name", "short", "number", "integer", "flag", "choice", "real_array",
-           "positive_int", "SIGNS"]
+           "positive_int", "SIGNS", "PHYSICAL_RANGE"]
+
+#: Magnitudes a physical quantity of a scenario may take (0 aside): beyond them a float
+#: computation loses its meaning (1e300 overflows when squared, 5e-324 is a denormal), so such
+#: a value is refused rather than simulated.
+PHYSICAL_RANGE = (1e-12, 1e12)
 
 #: Accepted ``sign`` constraints of :func:`number`: predicate and its text.
 SIGNS = {"positive": (lambda x: x > 0, "> 0"), "nonneg": (lambda x: x >= 0, ">= 0"),
@@ -58,10 +63,11 @@ def _unit(unit):
     return f" [{unit}]" if unit else ""
 
 
-def number(name, value, unit=None, sign=None, error=ParameterError):
+def number(name, value, unit=None, sign=None, error=ParameterError, magnitude=None):
     """``value`` as a finite float satisfying ``sign``; else ``error`` naming ``name``.
 
-    Booleans, strings, complex numbers and arrays are refused (no silent casts).
+    Booleans, strings, complex numbers and arrays are refused (no silent casts).  With
+    ``magnitude = (lo, hi)`` a non-zero value must also have ``lo <= |x| <= hi``.
     """
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise error(f"{name} must be a number{_unit(unit)}, got {type_name(value)} "
@@ -76,6 +82,9 @@ def number(name, value, unit=None, sign=None, error=ParameterError):
     ok, text = SIGNS[sign]
     if not ok(x):
         raise error(f"{name} must be {text}{_unit(unit)}, got {short(x)}")
+    if magnitude is not None and x != 0 and not magnitude[0] <= abs(x) <= magnitude[1]:
+        raise error(f"{name} = {short(x)}{_unit(unit)} is out of the range ringsim computes "
+                    f"with: 0 or {magnitude[0]:g} <= |x| <= {magnitude[1]:g}")
     return x
 
 

@@ -132,9 +132,10 @@ def test_expansion_count_order_and_run_ids(tmp_path):
     ids = [p.run_id for p in s.points]
     assert len(set(ids)) == 24 and all(len(i) == 16 for i in ids)
     # the documented formula: SHA-256 of the canonical JSON of {axis: value}, sorted keys
+    for p in s.points:  # every point: the ids are computed per value fragment, not per point
+        text = json.dumps(dict(p.coords), sort_keys=True, separators=(",", ":"))
+        assert p.run_id == hashlib.sha256(text.encode()).hexdigest()[:16], p.index
     p = s.points[13]
-    text = json.dumps(dict(p.coords), sort_keys=True, separators=(",", ":"))
-    assert p.run_id == hashlib.sha256(text.encode()).hexdigest()[:16]
     # each point is the base with its overrides, validated
     assert p.scenario.avs == (4, 5)
     assert p.scenario.hdv.seed == p.coords[1][1] == 0

@@ -52,7 +52,8 @@ def convert(key, value, md):
     """Check and convert one value of a field with metadata ``md``; errors name ``key``."""
     kind = md["kind"]
     if kind == "number":
-        return validate.number(key, value, md["unit"], md["check"], error=ScenarioError)
+        return validate.number(key, value, md["unit"], md["check"], error=ScenarioError,
+                               magnitude=validate.PHYSICAL_RANGE)
     if kind == "integer":
         return validate.integer(key, value, md["minimum"], error=ScenarioError)
     if kind == "boolean":

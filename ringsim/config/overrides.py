@@ -38,8 +38,11 @@ def parse_value(text):
     except tomllib.TOMLDecodeError:
         return text  # a bare word such as idm or acc: a string
     except RecursionError:
-        raise ScenarioError(f"override value {text[:40]!r}... nests arrays or tables too "
-                            f"deeply (at most {MAX_DEPTH})") from None
+        raise _TooDeep() from None
+
+
+class _TooDeep(Exception):
+    pass
 
 
 def _parse(item):
@@ -48,7 +51,11 @@ def _parse(item):
         key, value, text = item[0], item[1], None
     elif isinstance(item, str) and "=" in item:
         key, text = item.split("=", 1)
-        value = None if text.strip() == "" else parse_value(text)
+        try:
+            value = None if text.strip() == "" else parse_value(text)
+        except _TooDeep:
+            raise ScenarioError(f"override {key.strip()[:60]}: the value nests arrays or "
+                                f"tables more than {MAX_DEPTH} deep") from None
     else:
         raise ScenarioError(f"override {item!r} must look like key=value, e.g. av.delay=0.1")
     parts = tuple(p.strip() for p in key.strip().split("."))

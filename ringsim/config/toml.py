@@ -9,12 +9,11 @@ most :data:`MAX_DEPTH` tables/arrays deep, so a hostile file is one clear error 
 from __future__ import annotations
 
 import tomllib
-from pathlib import Path
 
 import tomli_w
 
 from ..errors import ScenarioError
-from ..io.atomic import file_kind
+from ..io.atomic import as_path, file_kind
 
 __all__ = ["read_text", "parse_toml", "check_depth", "dumps", "file_kind", "MAX_DEPTH", "BOM"]
 
@@ -25,7 +24,7 @@ BOM = "\ufeff"
 
 def read_text(path, kind, error=ScenarioError):
     """Text of a user's file; anything but a readable UTF-8 regular file is ``error``."""
-    path = Path(path)
+    path = as_path(path, kind, error)
     try:
         what = file_kind(path)
     except FileNotFoundError:

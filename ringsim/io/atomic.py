@@ -22,10 +22,28 @@ from pathlib import Path
 
 from ..errors import ResultFileError
 
-__all__ = ["file_kind", "check_output", "atomic_path", "atomic_write_bytes", "make_folder",
+__all__ = ["as_path", "file_kind", "check_output", "atomic_path", "atomic_write_bytes", "make_folder",
            "remove_stale_parts", "PART_SUFFIX"]
 
 PART_SUFFIX = ".part"
+
+
+def as_path(value, what="path", error=ResultFileError):
+    """``value`` as a :class:`~pathlib.Path`: a str or path-like without NUL characters, else
+    ``error`` naming ``what``."""
+    if isinstance(value, (bytes, bytearray)):
+        value = bytes(value).decode("utf-8", "replace")
+    if not isinstance(value, (str, os.PathLike)):
+        raise error(f"{what} must be a path (a string), got {type(value).__name__}")
+    text = os.fspath(value)
+    if isinstance(text, bytes):
+        text = text.decode("utf-8", "replace")
+    if "\x00" in text:
+        shown = text.replace("\x00", "\\0")[:80]
+        raise error(f"{what} {shown!r} contains a NUL character")
+    if not text:
+        raise error(f"{what} is empty")
+    return Path(text)
 
 
 _KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
@@ -64,7 +82,7 @@ def check_output(path, force=False, what="result file"):
     -------
     Path
     """
-    path = Path(path)
+    path = as_path(path, f"the {what}")
     kind = _kind(path)
     if kind not in ("missing", None):
         raise ResultFileError(f"{path} is {kind}, not a {what}; refusing to replace it")
@@ -80,7 +98,7 @@ def check_output(path, force=False, what="result file"):
 
 def make_folder(path):
     """Create an output folder (``--out DIR``) and its parents; errors are ResultFileError."""
-    path = Path(path)
+    path = as_path(path, "the output folder")
     kind = _kind(path)
     if kind not in ("missing", "a directory"):
         raise ResultFileError(f"{path} is {'a file' if kind is None else kind}, not a folder")

@@ -20,13 +20,12 @@ import contextlib
 import datetime as _dt
 import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import h5py
 import numpy as np
 
 from ..errors import ResultFileError
-from .atomic import atomic_path, file_kind
+from .atomic import as_path, atomic_path, file_kind
 
 __all__ = ["atomic_h5", "write_root_attrs", "add_dataset", "check_format", "open_checked",
            "as_str", "read_attr", "read_array", "read_json_attr", "FILTERS", "FileItem",
@@ -148,7 +147,7 @@ def open_checked(path, fmt, kind):
     ``kind`` names the file in messages (``"run file"``).  Every failure is a
     :class:`ResultFileError`.
     """
-    path = Path(path)
+    path = as_path(path, kind)
     try:
         what = file_kind(path)
     except FileNotFoundError:
@@ -211,7 +210,7 @@ def read_attr(f, name, kind, where="", default=None):
     return int(arr) if kind == "int" else float(arr)
 
 
-def read_array(f, name, dtype_kind="f", shape=None, where=""):
+def read_array(f, name, dtype_kind="f", shape=None, where="", dims=None):
     """Dataset ``name`` as an ndarray, checked against a dtype kind and a shape.
 
     Parameters
@@ -221,6 +220,10 @@ def read_array(f, name, dtype_kind="f", shape=None, where=""):
         strings (returned as an object array of ``str``).
     shape : tuple, optional
         Expected shape; ``None`` entries match any length.
+    where : str
+        The file, for messages.
+    dims : tuple of str, optional
+        Names of the dimensions, for messages (``("time", "vehicle")``).
     """
     where = where or f.file.filename
     if name not in f:
@@ -238,8 +241,9 @@ def read_array(f, name, dtype_kind="f", shape=None, where=""):
     if shape is not None and (len(ds.shape) != len(shape) or any(
             s is not None and s != d for s, d in zip(shape, ds.shape))):
         want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+        of = f" ({' × '.join(dims)})" if dims else ""
         raise ResultFileError(f"{where}: dataset {name!r} has shape {ds.shape}, expected "
-                              f"{want}")
+                              f"{want}{of}")
     try:
         data = ds[()]
     except OSError as exc:  # fletcher32 mismatch, truncated file, …

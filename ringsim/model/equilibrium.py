@@ -15,7 +15,11 @@ import numpy as np
 
 from ..errors import ScenarioError
 
-__all__ = ["Equilibrium", "solve_equilibrium", "equilibrium_positions"]
+__all__ = ["Equilibrium", "solve_equilibrium", "equilibrium_positions", "MAX_RING_LENGTH"]
+
+#: Longest ring [m]: positions are float64, and beyond ~1e7 m their resolution (~1e-9 m
+#: relative) would no longer resolve the gaps a car-following law reacts to.
+MAX_RING_LENGTH = 1e7
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,7 +88,9 @@ def solve_equilibrium(drivers, nominal, is_av, av_spacing=None, v_eq=None, lengt
         s = _spacings(drivers, nominal, is_av, av_spacing, v_eq)
         s.setflags(write=False)
         total = float(s.sum()) if occupied == 0 else float((s + lengths).sum())
+        _check_length(total, key)
         return Equilibrium(v_eq=float(v_eq), s_eq=s, length=total, lengths=lengths)
+    _check_length(length, key)
     from scipy.optimize import brentq
 
     free = np.atleast_1d(np.asarray(drivers.v_limit, dtype=float))
@@ -104,6 +110,13 @@ def solve_equilibrium(drivers, nominal, is_av, av_spacing=None, v_eq=None, lengt
     s = _spacings(drivers, nominal, is_av, av_spacing, v)
     s.setflags(write=False)
     return Equilibrium(v_eq=float(v), s_eq=s, length=float(length), lengths=lengths)
+
+
+def _check_length(total, key):
+    if not total <= MAX_RING_LENGTH:
+        raise ScenarioError(f"the ring would be {total:.3g} m long ({key}, or the sum of the "
+                            f"equilibrium gaps, av.spacing and the vehicle lengths); at most "
+                            f"{MAX_RING_LENGTH:g} m")
 
 
 def equilibrium_positions(s_eq, lengths=None):

@@ -66,18 +66,22 @@ FORMATION_COLOURS = {"uniform": PALETTE[0], "platoon": PALETTE[1], "abnormal": P
 #: One fixed marker per formation (the figures also read in greyscale).
 FORMATION_MARKERS = {"uniform": "o", "platoon": "s", "abnormal": "^", "optimal": "D",
                      "worst": "v", "random": "P"}
+#: Human-driven vehicles (mid grey).
 HDV_COLOUR = "#999999"
+#: Autonomous vehicles (black).
 AV_COLOUR = "#000000"
+#: The braking window and the braking vehicle (Okabe–Ito yellow).
 PERTURBATION_COLOUR = PALETTE[6]
 #: Series that are not formations (dark greys, told apart by line style and marker).
 OTHER_COLOURS = ("#3b3b3b", "#7a7a7a")
 #: A family of curves drawn as one (light grey).
 CONTEXT_COLOUR = "#c8c8c8"
+#: Colour map of speed [m/s] in the trajectory and ring figures.
 SPEED_CMAP = "viridis"
 #: The ξ background of the grid maps: dark grey (string unstable) to near white (stable).
 XI_CMAP = ListedColormap(plt.get_cmap("Greys")(np.linspace(0.55, 0.04, 256)), name="xi_greys")
-COLUMN = 3.5   # single-column width [in]
-DOUBLE = 7.0   # double-column width [in]
+COLUMN = 3.5   #: Single-column figure width [in].
+DOUBLE = 7.0   #: Double-column figure width [in].
 _RC = {"font.size": 8, "axes.labelsize": 8, "axes.titlesize": 8, "legend.fontsize": 7,
        "xtick.labelsize": 7, "ytick.labelsize": 7, "lines.linewidth": 0.9, "figure.dpi": 150,
        "savefig.dpi": 300, "savefig.bbox": "tight"}

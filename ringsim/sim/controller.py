@@ -20,7 +20,7 @@ from .. import validate
 from ..design.acc import acc_law
 from ..design.cache import cached_gain
 from ..design.ring import MixedRing
-from ..errors import ParameterError, ScenarioError
+from ..errors import DesignError, ParameterError, ScenarioError
 from .codes import CONTROL_FEEDBACK, CONTROL_LOCAL
 from .scenario import Scenario
 
@@ -41,9 +41,20 @@ def design_ring(scenario):
     Returns
     -------
     MixedRing
+
+    Raises
+    ------
+    ScenarioError
+        The nominal drivers cannot be linearised at v* (naming the keys involved).
     """
-    return MixedRing.from_hdv(scenario.n, scenario.avs, scenario.hdv.nominal_model(),
-                              v_eq=scenario.equilibrium.v_eq)
+    v_eq = scenario.equilibrium.v_eq
+    try:
+        return MixedRing.from_hdv(scenario.n, scenario.avs, scenario.hdv.nominal_model(),
+                                  v_eq=v_eq)
+    except ParameterError as exc:
+        raise ScenarioError(f"the nominal drivers (hdv.*) linearised at v* = {v_eq:.6g} m/s "
+                            f"(ring.v_eq or ring.length) are not physical drivers: "
+                            f"{exc}") from None
 
 
 def design_gain(scenario):
@@ -65,7 +76,13 @@ def design_gain(scenario):
         raise ScenarioError(f"av.controller = \"h2\" solves a Riccati equation of size 2n - 1 "
                             f"= {2 * scenario.n - 1}; ring.vehicles = {scenario.n} is beyond "
                             f"{MAX_H2_RING}: use av.controller = \"acc\" (local, any size)")
-    return cached_gain(design_ring(scenario), scenario.av.gamma)
+    ring = design_ring(scenario)
+    try:
+        return cached_gain(ring, scenario.av.gamma)
+    except DesignError as exc:
+        raise ScenarioError(f"the H2 design of the scenario (av.ids {list(scenario.avs)}, "
+                            f"av.gamma {list(scenario.av.gamma)}, the nominal drivers hdv.* at "
+                            f"v* = {scenario.equilibrium.v_eq:.6g} m/s) failed: {exc}") from None
 
 
 def _gain_matrix(scenario, gains):

@@ -83,11 +83,8 @@ def write_run(path, run, force=False):
     from .simulation import Run
 
     if not isinstance(run, Run):
-        raise ResultFileError(f"write_run needs a Run (from ringsim.simulate), got "
+        raise ResultFileError(f"write_run: run must be a Run (from ringsim.simulate), got "
                               f"{type(run).__name__}")
-    if not isinstance(path, (str, Path)):
-        raise ResultFileError(f"the path of a run file must be a string or Path, got "
-                              f"{type(path).__name__}")
     s, eq = run.scenario, run.equilibrium
     avs = np.asarray(run.avs, dtype=np.int64)
     with atomic_h5(path, force=force) as f:
@@ -223,8 +220,9 @@ def read_run(path):
         n, k = _check_consistent(f, scenario, where)
         time = read_array(f, "time", "f", (None,), where)
         T = time.size
-        traj = {name: read_array(f, name, "f", (T, n), where) for name, _, _ in _TRAJECTORIES}
-        command = read_array(f, "command", "f", (T, k), where)
+        traj = {name: read_array(f, name, "f", (T, n), where, ("time", "vehicle"))
+                for name, _, _ in _TRAJECTORIES}
+        command = read_array(f, "command", "f", (T, k), where, ("time", "av"))
         is_av = read_array(f, "is_av", "iub", (n,), where).astype(bool)
         s_eq = read_array(f, "s_eq", "f", (n,), where)
         lengths = (read_array(f, "vehicle_length", "f", (n,), where) if version >= 2

@@ -40,7 +40,8 @@ from pathlib import Path
 
 from ..config.overrides import apply_overrides
 from ..config.toml import dumps, parse_toml, read_text
-from ..errors import RingsimWarning
+from ..errors import RingsimWarning, ScenarioError
+from ..io.atomic import as_path
 from .scenario import SECTIONS, TOP_KEYS, scenario_from_dict, scenario_to_dict
 
 __all__ = ["load_scenario", "scenario_from_dict", "scenario_to_dict", "scenario_to_toml",
@@ -70,7 +71,7 @@ def load_scenario(path, overrides=()):
     Scenario
         Checked completely, the equilibrium of a given ring length included.
     """
-    path = Path(path)
+    path = as_path(path, "scenario file", ScenarioError)
     d = parse_toml(read_text(path, "scenario file"), str(path))
     replaced = []
     d = apply_overrides(d, overrides, replaced)
@@ -79,5 +80,6 @@ def load_scenario(path, overrides=()):
                       RingsimWarning, stacklevel=2)
     gains = d.get("av", {}).get("gains_file") if isinstance(d.get("av"), dict) else None
     if isinstance(gains, str) and gains and not Path(gains).is_absolute():
+        as_path(gains, "av.gains_file", ScenarioError)  # a NUL would make resolve() raise
         d["av"]["gains_file"] = str((path.parent / gains).resolve())
     return scenario_from_dict(d).check()

@@ -4,18 +4,21 @@ Every field is declared with its kind, unit, range and a short description
 (:mod:`ringsim.config.fields`), so it is validated on construction and documented by the same
 declaration (the user guide's key tables are generated from it).  Defaults come from
 :mod:`ringsim.presets`.  The cross-section rules are checked by
-:class:`~ringsim.sim.scenario.Scenario`.
+:class:`~ringsim.sim.scenario.Scenario`.  The sections that move the ring away from its
+equilibrium (perturbations, noise, the initial deviations) live in
+:mod:`ringsim.sim.disturbances`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
 from .. import presets, validate
 from ..config.fields import Section, convert, flag, integer, num, steps, word
 from ..design.search import SEARCH_METHODS
 from ..errors import ParameterError, ScenarioError
+from .disturbances import NOISE_GROUPS, InitialConfig, NoiseConfig, PerturbationConfig
 
 __all__ = ["RingConfig", "HdvConfig", "AvConfig", "LimitsConfig", "PerturbationConfig",
            "IntegratorConfig", "MetricsConfig", "NoiseConfig", "InitialConfig",
@@ -28,9 +31,7 @@ FORMATIONS = ("uniform", "platoon", "optimal", "worst", "random")
 SEARCHED = ("optimal", "worst")
 
 SCHEMES = ("ballistic", "semi-implicit", "euler")
-NOISE_GROUPS = ("all", "hdv", "av")
-_AV, _LIM, _PERT, _INT = presets.AV_DEFAULTS, presets.LIMITS, presets.PERTURBATION, \
-    presets.INTEGRATOR
+_AV, _LIM, _INT = presets.AV_DEFAULTS, presets.LIMITS, presets.INTEGRATOR
 
 
 @dataclass(frozen=True)
@@ -95,10 +96,11 @@ class HdvConfig:
         check_keys("hdv", given, list(defaults))
         check_keys("hdv.spread", spread, list(defaults))
         units = presets.HDV_UNITS
+        rng = validate.PHYSICAL_RANGE
         params = tuple((k, validate.number(f"hdv.{k}", given.get(k, d), units[k], "positive",
-                                           ScenarioError)) for k, d in defaults.items())
+                                           ScenarioError, rng)) for k, d in defaults.items())
         spread = tuple((k, validate.number(f"hdv.spread.{k}", spread.get(k, 0.0), units[k],
-                                           "nonneg", ScenarioError)) for k in defaults)
+                                           "nonneg", ScenarioError, rng)) for k in defaults)
         object.__setattr__(self, "model", model)
         object.__setattr__(self, "params", params)
         object.__setattr__(self, "spread", spread)
@@ -144,7 +146,8 @@ class HdvConfig:
 
 
 def _length(key, value):
-    length = validate.number(key, value, "m", "nonneg", ScenarioError)
+    length = validate.number(key, value, "m", "nonneg", ScenarioError,
+                             validate.PHYSICAL_RANGE)
     if length > 1e3:
         raise ScenarioError(f"{key} = {validate.short(length)} m is not a vehicle length "
                             f"(at most 1000 m)")
@@ -248,12 +251,15 @@ class AvConfig(Section):
             raise ScenarioError(f"av.gamma must be an array [gamma_s, gamma_v, gamma_u], got "
                                 f"{validate.short(self.gamma)}")
         object.__setattr__(self, "gamma", tuple(
-            validate.number(f"av.gamma[{j}]", g, u, "positive", ScenarioError)
+            validate.number(f"av.gamma[{j}]", g, u, "positive", ScenarioError,
+                            validate.PHYSICAL_RANGE)
             for j, (g, u) in enumerate(zip(self.gamma, ("1/m^2", "s^2/m^2", "s^4/m^2")))))
         if self.controller == "file":
             if not isinstance(self.gains_file, str) or not self.gains_file:
                 raise ScenarioError("av.controller = \"file\" needs av.gains_file, the path "
                                     "of a file written by ringsim design -o")
+            if "\x00" in self.gains_file:
+                raise ScenarioError("av.gains_file contains a NUL character")
         elif self.gains_file is not None:
             raise ScenarioError(f"av.gains_file is only read by av.controller = \"file\" "
                                 f"(controller is {self.controller!r}); remove it")
@@ -289,40 +295,6 @@ class LimitsConfig(Section):
     saturate_commands: bool = flag(_LIM["saturate_commands"], doc="clip AV commands to "
                                    "[a_min, a_max]")
     _name = "limits"
-
-
-@dataclass(frozen=True)
-class PerturbationConfig(Section):
-    """One ``[[perturbation]]``: a vehicle's acceleration forced over a time window.
-
-    Parameters
-    ----------
-    vehicle : int
-        Vehicle id (1-based).
-    start : float
-        Start time [s], >= 0.
-    duration : float
-        Length of the window [s], > 0.
-    accel : float
-        Forced acceleration [m/s^2] (overrides every other rule, spec §7).
-    key : str
-        Dotted name used in error messages (``perturbation.2``).
-    """
-
-    vehicle: int = integer(None, doc="id of the perturbed vehicle (required)")
-    start: float = num(_PERT["start"], "s", "nonneg", doc="start time")
-    duration: float = num(_PERT["duration"], "s", "positive", doc="length of the window")
-    accel: float = num(_PERT["accel"], "m/s^2", doc="forced acceleration")
-    key: str = field(default="perturbation", compare=False, repr=False)
-
-    @property
-    def _key(self):
-        return self.key
-
-    def _check(self):
-        if self.vehicle is None:
-            raise ScenarioError(f"{self.key}.vehicle is missing (the id of the perturbed "
-                                f"vehicle)")
 
 
 @dataclass(frozen=True)
@@ -399,83 +371,6 @@ class MetricsConfig(Section):
     burn_in: float = num(0.0, "s", "nonneg", doc="start of the window of the cost rate and "
                          "speed statistics")
     _name = "metrics"
-
-
-@dataclass(frozen=True)
-class NoiseConfig(Section):
-    """``[noise]``: white acceleration noise (spec §7), off by default.
-
-    Parameters
-    ----------
-    sigma : float
-        Intensity σ [m/s^1.5]: each chosen vehicle's acceleration gets ``w_k ~ N(0, σ²/dt)``
-        per step.
-    vehicles : {"all", "hdv", "av"} or tuple of int
-        Which vehicles are disturbed (ids 1-based).
-    seed : int
-        Seed of the noise; vehicle ``i`` draws from its own stream
-        ``numpy.random.default_rng([seed, i])``, independent of ``hdv.seed``.
-    """
-
-    sigma: float = num(0.0, "m/s^1.5", "nonneg", doc="noise intensity σ (0: off)")
-    vehicles: object = "all"
-    seed: int = integer(0, minimum=0, doc="seed of the noise streams")
-    _name = "noise"
-
-    def _check(self):
-        v = self.vehicles
-        if isinstance(v, str):
-            validate.choice("noise.vehicles", v, NOISE_GROUPS, ScenarioError)
-        elif isinstance(v, (list, tuple)):
-            object.__setattr__(self, "vehicles", tuple(
-                validate.integer(f"noise.vehicles[{j}]", i, 1, error=ScenarioError)
-                for j, i in enumerate(v)))
-            if len(set(self.vehicles)) != len(self.vehicles):
-                raise ScenarioError("noise.vehicles repeats an id; give each vehicle once")
-        else:
-            raise ScenarioError(f"noise.vehicles must be \"all\", \"hdv\", \"av\" or an "
-                                f"array of vehicle ids, got {validate.type_name(v)}")
-        if self.seed >= 2 ** 63:
-            raise ScenarioError(f"noise.seed must be in [0, {2 ** 63 - 1}], got "
-                                f"{validate.short(self.seed)}")
-
-    @property
-    def on(self):
-        """Whether any noise is added."""
-        return self.sigma > 0
-
-
-@dataclass(frozen=True)
-class InitialConfig(Section):
-    """``[initial]``: a start away from the equilibrium (spec §7), off by default.
-
-    Parameters
-    ----------
-    spacing_spread : float
-        Half-width of the uniform spacing deviations [m]; the deviations are shifted to sum
-        to zero, so the ring length stays exact.
-    speed_spread : float
-        Half-width of the uniform speed deviations [m/s].
-    seed : int
-        Seed of the draw (``numpy.random.default_rng(seed)``: n spacing, then n speed
-        deviations).
-    """
-
-    spacing_spread: float = num(0.0, "m", "nonneg", doc="half-width of the spacing "
-                                "deviations")
-    speed_spread: float = num(0.0, "m/s", "nonneg", doc="half-width of the speed deviations")
-    seed: int = integer(0, minimum=0, doc="seed of the initial deviations")
-    _name = "initial"
-
-    def _check(self):
-        if self.seed >= 2 ** 63:
-            raise ScenarioError(f"initial.seed must be in [0, {2 ** 63 - 1}], got "
-                                f"{validate.short(self.seed)}")
-
-    @property
-    def on(self):
-        """Whether the start deviates from the equilibrium."""
-        return self.spacing_spread > 0 or self.speed_spread > 0
 
 
 def check_keys(key, table, valid):

@@ -56,6 +56,7 @@ ones.  Reading sweep files: :mod:`ringsim.sweep.parsing`; running a sweep:
 from __future__ import annotations
 
 import hashlib
+import json
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -68,7 +69,8 @@ from ..errors import ScenarioError, SweepError
 from ..progress import progress_bar
 from ..sim.scenario import Scenario
 from ..sim.scenariofile import scenario_from_dict, scenario_to_dict, scenario_to_toml
-from .axes import Axis, canonical_json, exclusive_pairs, overlap, run_id, storable
+from .axes import (RUN_ID_LENGTH, Axis, canonical_json, exclusive_pairs, overlap, run_id,
+                   storable)
 from .records import METRICS, TEXT_FIELDS
 
 __all__ = ["Sweep", "SweepPoint", "MAX_POINTS", "RESERVED_NAMES"]
@@ -256,9 +258,18 @@ class Sweep:
     def _run_ids(self):
         """Run ids of every point as 64-bit integers, checked for uniqueness."""
         hashes = np.empty(self.size, dtype=np.uint64)
-        for index, combo in enumerate(itertools.product(*(a.values for a in self.axes))):
-            rid = run_id(tuple((a.key, v) for a, v in zip(self.axes, combo)))
-            hashes[index] = int(rid, 16)
+        # run_id() per point re-encodes every value; the text is the same concatenation of
+        # per-value fragments in sorted-key order, so encode each value once.
+        order = sorted(range(len(self.axes)), key=lambda i: self.axes[i].key)
+        parts = [[f"{json.dumps(self.axes[i].key, ensure_ascii=False)}:{canonical_json(v)}"
+                  for v in self.axes[i].values] for i in order]
+        keep = RUN_ID_LENGTH // 2
+        for index, combo in enumerate(itertools.product(*parts)):
+            digest = hashlib.sha256(("{" + ",".join(combo) + "}").encode()).digest()
+            hashes[index] = int.from_bytes(digest[:keep], "big")
+        if order != sorted(order):  # product ran in sorted-key order: back to axis order
+            shape = [len(self.axes[i].values) for i in order]
+            hashes = hashes.reshape(shape).transpose(np.argsort(order)).ravel()
         order = np.argsort(hashes, kind="stable")
         dup = np.flatnonzero(hashes[order][1:] == hashes[order][:-1])
         if dup.size:  # practically impossible; a silent merge would lose a run

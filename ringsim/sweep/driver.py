@@ -271,7 +271,7 @@ def run_sweep(sweep, output, workers=None, scheduler=None, dask_local=False, res
         from ..validate import positive_int
 
         chunksize = positive_int("chunksize", chunksize)
-    output = check_output(output, force=True, what="sweep file")  # existence: below
+    output = check_output(output, force=True, what="output (the sweep file)")  # existence: below
     work = WorkDir(output)
     if output.exists() and not force:
         if not resume:

@@ -201,7 +201,7 @@ class WorkDir:
     def _trajectory_ok(self, run_id):
         try:
             traj = self.trajectory(run_id)
-        except (OSError, ValueError, KeyError, EOFError):
+        except Exception:  # noqa: BLE001 - any unreadable file (BadZipFile, …) is rerun
             return False
         if traj is None:
             return False

@@ -10,6 +10,7 @@ from .. import validate
 from ..config.ranges import parse_range
 from ..config.toml import parse_toml, read_text
 from ..errors import ScenarioError, SweepError
+from ..io.atomic import as_path
 from ..sim.scenariofile import SECTIONS, load_scenario, scenario_from_dict
 from .axes import Axis, flatten, storable
 from .definition import MAX_POINTS, RESERVED_NAMES, Sweep, _resolve_gains
@@ -155,6 +156,6 @@ def load_sweep(path, progress=None):
     -------
     Sweep
     """
-    path = Path(path)
+    path = as_path(path, "sweep file", SweepError)
     text = read_text(path, "sweep file", SweepError)
     return sweep_from_text(text, base_dir=path.parent, name=str(path), progress=progress)

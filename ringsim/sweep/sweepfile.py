@@ -328,6 +328,8 @@ def read_sweep(path):
                  if name in f}
         sim_time = read_array(f, "timing/sim_time", "f", (n,), where)
         summary = read_json_attr(f, "summary", where, default={})
+        for name in ("sweep_hash", "sweep", "base_scenario"):
+            read_attr(f, name, "str", where)  # present and text: a resume compares them
         if not isinstance(summary, dict):
             raise ResultFileError(f"{where}: attribute 'summary' must be a JSON object")
         attrs = {k: (as_str(v) if isinstance(v, (bytes, str)) else v)
