@@ -33,7 +33,13 @@ from . import validate
 from .errors import OptionalDependencyError, ParameterError, SweepError
 
 __all__ = ["SerialExecutor", "PoolExecutor", "DaskExecutor", "make_executor", "cpu_count",
-           "map_ordered", "single_threaded_blas", "CONNECT_TIMEOUT"]
+           "map_ordered", "single_threaded_blas", "start_forkserver", "CONNECT_TIMEOUT",
+           "WORKER_PRELOAD"]
+
+#: What a local pool's forkserver imports for ringsim's workers before it forks them:
+#: :mod:`ringsim.sweep._preload` imports the sweep tasks with the simulator and loads the
+#: compiled kernel, so each worker starts with them in memory.
+WORKER_PRELOAD = ("ringsim.sweep._preload",)
 
 #: Seconds to wait for a Dask scheduler before giving up (``--connect-timeout``).
 CONNECT_TIMEOUT = 5.0
@@ -226,9 +232,51 @@ class PoolExecutor:
         return f"process pool ({self.context}), {self.workers} workers"
 
 
+def start_forkserver(preload=()):
+    """Start this process's forkserver now, importing ``preload`` (no-op where there is none).
+
+    A :class:`PoolExecutor` starts it on first use and waits for it: the server imports its
+    preload modules (numba, the compiled kernel: about a second) before it can fork a worker.
+    Started early, e.g. before the driver itself imports, loads and validates a sweep, those
+    imports run on the other core meanwhile.  Idempotent.
+
+    Parameters
+    ----------
+    preload : sequence of str
+        Modules the forkserver imports before forking (``numpy`` is always first).
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return
+    from multiprocessing import forkserver
+
+    ctx = multiprocessing.get_context("forkserver")
+    if preload:
+        ctx.set_forkserver_preload(["numpy", *preload])
+    forkserver.ensure_running()
+
+
 def _lost_worker(exc):
     return SweepError("a worker process of the pool died (killed, or out of memory); the "
                       "finished runs are kept: rerun with --resume to continue")
+
+
+def _local_cluster(LocalCluster, n, processes, dashboard, preload):
+    import logging
+
+    import dask
+
+    # Workers sample their own stacks every 10 ms for the dashboard's profile by default;
+    # on a busy core that costs the runs several per cent, and nobody reads it without a
+    # dashboard.
+    options = {} if dashboard else {"distributed.worker.profile.enabled": False}
+    if processes and "forkserver" in multiprocessing.get_all_start_methods():
+        start_forkserver(("distributed", *preload))
+        options["distributed.worker.multiprocessing-method"] = "forkserver"
+    with dask.config.set(options):
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=processes,
+                            dashboard_address=":0",  # a free port: never clashes
+                            scheduler_kwargs={"dashboard": bool(dashboard)},
+                            silence_logs=logging.ERROR)
 
 
 class DaskExecutor:
@@ -248,12 +296,16 @@ class DaskExecutor:
         Seconds to wait for the scheduler [s].
     dashboard : bool
         Serve the Dask dashboard of a LocalCluster (on a free port).
+    preload : sequence of str
+        Modules a LocalCluster's worker processes start with: they are forked from this
+        process's forkserver (:func:`start_forkserver`), which imports ``distributed`` and
+        these first, instead of each starting a fresh interpreter that imports everything.
     """
 
     name = "dask"
 
     def __init__(self, address=None, workers=None, processes=True, initializer=None,
-                 timeout=CONNECT_TIMEOUT, dashboard=False):
+                 timeout=CONNECT_TIMEOUT, dashboard=False, preload=()):
         try:
             import logging
 
@@ -278,11 +330,7 @@ class DaskExecutor:
             if address is None:
                 n = validate.positive_int("workers", workers if workers is not None
                                           else cpu_count())
-                self._cluster = LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=processes,
-                    dashboard_address=":0",  # a free port: never clashes with another Dask
-                    scheduler_kwargs={"dashboard": bool(dashboard)},
-                    silence_logs=logging.ERROR)
+                self._cluster = _local_cluster(LocalCluster, n, processes, dashboard, preload)
                 self._client = Client(self._cluster, timeout=timeout)
             else:
                 self._client = Client(address, timeout=timeout)
@@ -401,7 +449,7 @@ def make_executor(workers=None, scheduler=None, dask_local=False, dask_processes
         return DaskExecutor(address=scheduler, initializer=initializer, timeout=timeout)
     if dask_local:
         return DaskExecutor(workers=workers, processes=dask_processes, initializer=initializer,
-                            timeout=timeout, dashboard=dashboard)
+                            timeout=timeout, dashboard=dashboard, preload=preload)
     workers = validate.positive_int("workers", workers if workers is not None else cpu_count())
     if workers == 1:
         return SerialExecutor()

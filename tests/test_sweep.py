@@ -269,12 +269,30 @@ def test_pool_identical_to_serial_for_any_chunk_size(tmp_path):
     run_sweep(s, tmp_path / "serial.h5", workers=1, progress=False)
     table = sweep_table(tmp_path / "serial.h5")
     assert table["lq_cost"].nunique() == 24  # noise seeds and positions all differ
-    for chunk in (1, 5, 24):
+    for chunk in (None, 1, 5, 24):  # None: the guided sizes (large first, 1 at the end)
         out = tmp_path / f"pool{chunk}.h5"
         r = run_sweep(s, out, workers=2, chunksize=chunk, progress=False)
         assert "process pool" in r.executor and r.ran == 24
         assert_same_table(tmp_path / "serial.h5", out)
         assert read_sweep(out).summary == read_sweep(tmp_path / "serial.h5").summary
+
+
+@pytest.mark.parametrize("total,workers", [(1, 2), (7, 2), (24, 2), (2000, 2), (1000, 8),
+                                           (33, 1)])
+def test_guided_chunk_sizes(total, workers):
+    from ringsim.sweep.driver import MAX_CHUNK, chunk_sizes
+
+    sizes = list(chunk_sizes(total, workers))
+    assert sum(sizes) == total and min(sizes) >= 1 and max(sizes) <= MAX_CHUNK
+    assert sizes == sorted(sizes, reverse=True)  # large first, small at the end
+    left = total
+    for n in sizes:  # each a quarter of a worker's share of what is left
+        assert n == min(left, max(1, min(MAX_CHUNK, -(-left // (4 * workers)))))
+        left -= n
+    if total >= 4 * workers:
+        assert sizes[-1] == 1  # the workers finish together
+    assert list(chunk_sizes(total, workers, size=5)) == \
+        [5] * (total // 5) + ([total % 5] if total % 5 else [])
 
 
 def test_dask_local_cluster_identical_to_serial(tmp_path):

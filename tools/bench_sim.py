@@ -1,19 +1,29 @@
-"""Benchmark of the nonlinear simulator (issue 4): ringsim's numba kernel vs a NumPy loop.
+"""Benchmark of the nonlinear simulator: the numba kernel, its parts, and what surrounds it.
 
-Both run in this process on the same kernel arguments, prepared from the spec §9 scenario
-(``scenarios/paper_uniform.toml``: n = 40, k = 8, 100 s at dt = 0.01, every practical factor
-on), and must agree.  Prints vehicle-steps per second of both and the ratio, the wall time of
-``ringsim run scenarios/paper_uniform.toml`` with a warm numba cache, and the cost per
-vehicle-step against n up to 10 000 (ACC-controlled AVs: the H2 gain is dense, k × 2n, and its
-design is cubic in n).  Targets: ≥ 20 M vehicle-steps/s, ≥ 50× the NumPy loop, ``ringsim run``
-under 2 s, cost linear in n.
+Everything is timed in this run, on the reference scenario of spec §9
+(``scenarios/paper_uniform.toml``: n = 40, k = 8, 100 s at dt = 0.01 = 10⁴ steps, H2 gain,
+delay, lag, saturation, emergency braking, a braking perturbation):
 
-    python tools/bench_sim.py [--repeat 5] [--skip-cli]
+1. the kernel (best of ``--repeat``) against the plain NumPy loop of
+   ``tools/bench_sim_baseline.py`` on the same inputs; both must agree.  Target
+   ≥ 60 M vehicle-steps/s.
+2. the per-part breakdown of one step: each of the kernel's helpers run alone for 10⁴ steps
+   on a perturbed state of the same ring, as a share of the whole kernel (the remainder is
+   the loop itself, the delay buffer and the bookkeeping).
+3. ``simulate(scenario)`` without ``gains=`` against ``simulate(scenario, gains=design)`` in a
+   user's own loop over the 40 braking positions (the design cache makes the first as cheap
+   as the second).  Target ≤ 1.3×.
+4. ``ringsim run scenarios/paper_uniform.toml`` wall time with a warm numba cache (< 2 s).
+5. the cost per vehicle-step against n up to 10⁴ (ACC-controlled AVs: the H2 design is cubic
+   in n), which should stay flat.
+
+    python tools/bench_sim.py [--repeat 20] [--skip-cli] [--skip-sizes]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import statistics
@@ -22,99 +32,250 @@ import sys
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tools"))
 
-from bench_sim_baseline import numpy_simulate  # noqa: E402
+from bench_sim_baseline import flat_from_groups, numpy_simulate  # noqa: E402
 
-from ringsim._kernel import simulate_kernel  # noqa: E402
-from ringsim.scenario import load_scenario  # noqa: E402
-from ringsim.simulation import prepare_kernel  # noqa: E402
+import ringsim  # noqa: E402
+from ringsim.design import clear_design_cache  # noqa: E402
+from ringsim.sim import _kernel as K  # noqa: E402
+from ringsim.sim.controller import design_gain  # noqa: E402
+from ringsim.sim.prepare import prepare  # noqa: E402
 
 PAPER = REPO / "scenarios" / "paper_uniform.toml"
+STEPS = 10_000
 
 
-def fresh(args):
-    """Copy of the kernel arguments (the kernel updates state and outputs in place)."""
-    return tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
-
-
-def time_kernel(args, repeat):
-    best, result = np.inf, None
+def time_kernel(scenario, repeat):
+    """Best kernel seconds over ``repeat`` runs on fresh inputs, and the last inputs."""
+    best, prep = math.inf, None
     for _ in range(repeat):
-        a = fresh(args)
+        prep = prepare(scenario)
+        args = prep.args()
         t = time.perf_counter()
-        simulate_kernel(*a)
+        K.simulate_kernel(*args)
         best = min(best, time.perf_counter() - t)
-        result = a
-    return best, result
+    return best, prep
 
 
-def vehicle_steps(args):
-    return args[0].size * args[25]  # n × n_steps
+def kernel_vs_numpy(sc, repeat):
+    time_kernel(sc, 1)  # load the numba cache
+    t_k, prep = time_kernel(sc, repeat)
+    g = prep.groups
+    n, steps = g["state"].position.size, g["integ"].n_steps
+    base = prepare(sc)
+    flat = flat_from_groups(base.groups)
+    t = time.perf_counter()
+    numpy_simulate(**flat)
+    t_n = time.perf_counter() - t
+    dv = float(np.nanmax(np.abs(g["out"].velocity - flat["log_v"])))
+    rate_k, rate_n = n * steps / t_k, n * steps / t_n
+    print(f"1. kernel on the spec §9 scenario (n = {n}, k = {g['veh'].av_index.size}, "
+          f"{steps} steps, delay {g['ctrl'].delay_steps} steps)")
+    print(f"   ringsim kernel : {rate_k / 1e6:8.2f} M vehicle-steps/s ({1e3 * t_k:.2f} ms, "
+          f"best of {repeat})   target ≥ 60")
+    print(f"   NumPy loop     : {rate_n / 1e6:8.3f} M vehicle-steps/s ({t_n:.2f} s)")
+    print(f"   ratio          : {rate_k / rate_n:8.0f}×")
+    print(f"   agreement      : max |Δv| = {dv:.1e} m/s, LQ cost {g['out'].out[0]:.9f} vs "
+          f"{flat['out'][0]:.9f}")
+    return t_k, rate_k >= 60e6 and dv < 1e-9
+
+
+# -- 2. per-part breakdown: each helper alone, STEPS times ---------------------------------
+
+@numba.njit
+def _loop_error(s, v, veh, xrow, m):
+    acc = 0.0
+    for _ in range(m):
+        a, b, c = K._error_state(s, v, veh, xrow)
+        acc += a + b + c
+    return acc
+
+
+@numba.njit
+def _loop_feedback(xd, kt, kx, u, m):
+    for _ in range(m):
+        K._feedback(xd, kt, kx, u)
+
+
+@numba.njit
+def _loop_accelerations(s, v, a, u, veh, lim, c_w, c_b, slot, lag, forced, forced_val,
+                        noise_slot, noise_row, eb_prev, acc, own, out, m):
+    for k in range(m):
+        K._accelerations(k, True, s, v, a, u, veh, lim, c_w, c_b, slot, lag, forced,
+                         forced_val, noise_slot, noise_row, eb_prev, acc, own, out)
+
+
+@numba.njit
+def _loop_cos(x, m):
+    acc = 0.0
+    for _ in range(m):
+        for i in range(x.shape[0]):
+            acc += math.cos(x[i])
+    return acc
+
+
+@numba.njit
+def _loop_advance(p, v, a, acc, u, av_index, lag, dt, v_max, m):
+    for _ in range(m):
+        K._advance(p, v, a, acc, u, av_index, lag, dt, v_max, 0)
+
+
+@numba.njit
+def _loop_collisions(p, v, s, L, lengths, out, m):
+    for k in range(m):
+        K._collisions(k, p, v, s, L, lengths, False, out)
+
+
+@numba.njit
+def _loop_cost(own, av_index, w, m):
+    acc = 0.0
+    for _ in range(m):
+        acc += K._step_cost(1.0, 2.0, own, av_index, 0.01, w)
+    return acc
+
+
+@numba.njit
+def _loop_log(p, v, acc, s, u, out, m):
+    rows = out.position.shape[0]
+    for k in range(m):
+        if k % 10 == 0:
+            K._log((k // 10) % rows, p, v, acc, s, u, out)
+
+
+def breakdown(sc, t_kernel):
+    g = prepare(sc).groups
+    veh, ctrl, lim, out = g["veh"], g["ctrl"], g["lim"], g["out"]
+    n, k_av = veh.role.size, veh.av_index.size
+    rng = np.random.default_rng(0)
+    s = np.asarray(veh.s_eq) + rng.normal(0.0, 1.0, n)  # a perturbed state: every branch
+    v = np.full(n, veh.v_eq) + rng.normal(0.0, 0.5, n)
+    a = np.zeros(n)
+    p = np.array(g["state"].position)
+    kt = np.ascontiguousarray(np.asarray(ctrl.K).T)
+    u, kx, xrow = np.zeros(k_av), np.empty(k_av), np.empty(2 * n)
+    xd = rng.normal(0.0, 1.0, 2 * n)
+    c_w, c_b, lag = np.zeros(n), np.zeros(n), np.empty(k_av)
+    K._law_constants(veh, c_w, c_b)
+    K._lag_factors(veh.tau, g["integ"].dt, True, lag)
+    slot = np.full(n, -1, dtype=np.int64)
+    slot[veh.av_index] = np.arange(k_av)
+    acc, own = np.zeros(n), np.zeros(n)
+    w = g["weights"]
+    arg_cos = veh.hdv_par[:, 0] + 1.0
+    parts = [
+        ("error state x~ (and its sums)", _loop_error, (s, v, veh, xrow)),
+        ("feedback u = -K x(t - delay)", _loop_feedback, (xd, kt, kx, u)),
+        ("vehicle laws, saturation, EB test", _loop_accelerations,
+         (s, v, a, u, veh, lim, c_w, c_b, slot, lag, np.zeros(n, np.bool_), np.zeros(n),
+          np.full(n, -1, np.int64), np.zeros(1), np.zeros(n, np.bool_), acc, own, out)),
+        ("  of which the OVM cosine", _loop_cos, (arg_cos,)),
+        ("advance (speeds, positions, lag)", _loop_advance,
+         (p.copy(), v.copy(), a, acc, u, veh.av_index, lag, 0.01, lim.v_max)),
+        ("spacings, collision test, minima", _loop_collisions,
+         (p.copy(), v.copy(), s.copy(), veh.length, veh.lengths, out)),
+        ("LQ cost term", _loop_cost, (own, veh.av_index, w)),
+        ("log (every 10th step)", _loop_log, (p, v, acc, s, u, out)),
+    ]
+    print(f"\n2. per-part breakdown of one run ({STEPS} steps; each part alone, best of 5)")
+    total = 0.0
+    for name, fn, args in parts:
+        fn(*args, 10)  # compile
+        best = math.inf
+        for _ in range(5):
+            t = time.perf_counter()
+            fn(*args, STEPS)
+            best = min(best, time.perf_counter() - t)
+        if not name.startswith("  "):
+            total += best
+        print(f"   {name:<36} {1e3 * best:6.2f} ms  {100 * best / t_kernel:5.1f} %")
+    rest = t_kernel - total
+    print(f"   {'loop, delay buffer, bookkeeping':<36} {1e3 * rest:6.2f} ms  "
+          f"{100 * rest / t_kernel:5.1f} %   (the kernel: {1e3 * t_kernel:.2f} ms)")
+
+
+def user_loop(sc, repeats):
+    """``simulate`` over the 40 braking positions, with and without prepared gains."""
+    scenarios = [sc.with_overrides([f"perturbation.1.vehicle={i}"]) for i in range(1, 41)]
+    design = design_gain(sc)
+    ringsim.simulate(scenarios[0], gains=design)  # numba cache, imports
+
+    def loop(gains):
+        t = time.perf_counter()
+        for s in scenarios:
+            ringsim.simulate(s, gains=gains)
+        return (time.perf_counter() - t) / len(scenarios)
+
+    clear_design_cache()
+    cold = loop(None)  # the first call designs, the 39 others hit the cache
+    with_gains, without = [], []
+    for _ in range(repeats):
+        with_gains.append(loop(design))
+        without.append(loop(None))
+    t_g, t_c = min(with_gains), min(without)
+    ratio = t_c / t_g
+    print(f"\n3. a user's loop over the 40 braking positions (per call, best of {repeats})")
+    print(f"   simulate(sc, gains=design) : {1e3 * t_g:6.2f} ms")
+    print(f"   simulate(sc)               : {1e3 * t_c:6.2f} ms  ratio {ratio:.3f}  "
+          f"(target ≤ 1.3)")
+    print(f"   simulate(sc), empty cache  : {1e3 * cold:6.2f} ms  (one design among 40 calls)")
+    return ratio <= 1.3
+
+
+def cli_wall():
+    exe = shutil.which("ringsim")
+    cmd = [exe] if exe else [sys.executable, "-m", "ringsim"]
+    cmd += ["run", str(PAPER), "--json"]
+    env = dict(os.environ)
+    subprocess.run(cmd, check=True, capture_output=True, env=env)  # warm the cache
+    walls = []
+    for _ in range(3):
+        t = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True, env=env)
+        walls.append(time.perf_counter() - t)
+    wall = statistics.median(walls)
+    print(f"\n4. `ringsim run {PAPER.relative_to(REPO)}`: {wall:.2f} s wall, median of 3, warm "
+          f"cache (target < 2 s)")
+    return wall < 2.0
+
+
+def sizes(sc):
+    print("\n5. cost against ring size (ACC AVs, 20 % uniform, 20 s at dt = 0.01)")
+    print(f"   {'n':>7} {'k':>6} {'M veh-steps/s':>14} {'ns/veh-step':>12}")
+    per = []
+    for n in (40, 400, 2000, 10000):
+        big = sc.with_overrides([f"ring.vehicles={n}", f"av.count={n // 5}", "av.start=1",
+                                 "av.controller='acc'", "integrator.horizon=20.0",
+                                 "perturbation.1.start=5.0"])
+        t, prep = time_kernel(big, 3)
+        rate = n * prep.groups["integ"].n_steps / t
+        per.append(1e9 / rate)
+        print(f"   {n:>7} {n // 5:>6} {rate / 1e6:>14.1f} {1e9 / rate:>12.1f}")
+    spread = max(per) / min(per)
+    print(f"   largest / smallest cost per vehicle-step: {spread:.2f} (flat: ≈ 1)")
+    return spread < 2.0
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=20, help="kernel repeats (best of)")
+    ap.add_argument("--loops", type=int, default=5, help="repeats of the 40-call loop")
     ap.add_argument("--skip-cli", action="store_true", help="skip the `ringsim run` timing")
+    ap.add_argument("--skip-sizes", action="store_true", help="skip the ring-size scan")
     opts = ap.parse_args(argv)
-    ok = True
-
-    prep = prepare_kernel(load_scenario(PAPER))
-    args = prep.args
-    time_kernel(args, 1)  # load the numba cache / compile
-    t_k, res_k = time_kernel(args, opts.repeat)
-    res_n = fresh(args)
-    t = time.perf_counter()
-    numpy_simulate(*res_n)
-    t_n = time.perf_counter() - t
-    dv = float(np.nanmax(np.abs(res_k[-7] - res_n[-7])))  # log_v (7th from the end)
-    rate_k, rate_n = vehicle_steps(args) / t_k, vehicle_steps(args) / t_n
-    print(f"spec §9 scenario (n = {args[0].size}, k = {args[7].size}, {args[25]} steps, "
-          f"delay {args[11]} steps, lag, saturation, emergency braking, perturbation)")
-    print(f"  ringsim kernel : {rate_k / 1e6:8.2f} M vehicle-steps/s ({1e3 * t_k:.1f} ms, "
-          f"best of {opts.repeat})")
-    print(f"  NumPy loop     : {rate_n / 1e6:8.3f} M vehicle-steps/s ({t_n:.2f} s)")
-    print(f"  ratio          : {rate_k / rate_n:8.0f}×   (target ≥ 50×)")
-    print(f"  agreement      : max |Δv| = {dv:.1e} m/s, LQ cost {res_k[-1][0]:.6f} vs "
-          f"{res_n[-1][0]:.6f}")
-    ok &= rate_k >= 20e6 and rate_k / rate_n >= 50 and dv < 1e-9
-
+    sc = ringsim.load_scenario(PAPER)
+    t_kernel, ok = kernel_vs_numpy(sc, opts.repeat)
+    breakdown(sc, t_kernel)
+    ok &= user_loop(sc, opts.loops)
     if not opts.skip_cli:
-        exe = shutil.which("ringsim")
-        cmd = [exe] if exe else [sys.executable, "-m", "ringsim"]
-        cmd += ["run", str(PAPER), "--json"]
-        env = dict(os.environ)
-        subprocess.run(cmd, check=True, capture_output=True, env=env)  # warm the cache
-        walls = []
-        for _ in range(3):
-            t = time.perf_counter()
-            subprocess.run(cmd, check=True, capture_output=True, env=env)
-            walls.append(time.perf_counter() - t)
-        wall = statistics.median(walls)
-        print(f"`ringsim run {PAPER.relative_to(REPO)}`: {wall:.2f} s wall, median of 3, warm "
-              f"cache (target < 2 s)")
-        ok &= wall < 2.0
-
-    print("\ncost against ring size (ACC AVs, 20 % uniform, 20 s at dt = 0.01)")
-    print(f"{'n':>7} {'k':>6} {'M veh-steps/s':>14} {'ns/veh-step':>12}")
-    per = []
-    for n in (40, 400, 2000, 10000):
-        sc = load_scenario(PAPER, overrides=[
-            f"ring.vehicles={n}", f"av.count={n // 5}", "av.start=1", "av.controller='acc'",
-            "integrator.horizon=20.0", "perturbation.1.start=5.0"])
-        a = prepare_kernel(sc).args
-        t, _ = time_kernel(a, 3)
-        rate = vehicle_steps(a) / t
-        per.append(1e9 / rate)
-        print(f"{n:>7} {n // 5:>6} {rate / 1e6:>14.1f} {1e9 / rate:>12.1f}")
-    spread = max(per) / min(per)
-    print(f"largest / smallest cost per vehicle-step: {spread:.2f} (linear in n: ≈ 1)")
-    ok &= spread < 2.0
-    print("all targets met" if ok else "TARGET MISSED")
+        ok &= cli_wall()
+    if not opts.skip_sizes:
+        ok &= sizes(sc)
+    print("\nall targets met" if ok else "\nTARGET MISSED")
     return 0 if ok else 1
 
 

@@ -275,6 +275,8 @@ def _lqr_gain(n, av_index, alpha1, alpha2, alpha3, gammas):
 
 def reference_case(n_steps=15000, log_every=10, seed=1):
     """Kernel arguments of the n = 40, k = 8 reference-like ring (uniform formation)."""
+    from ringsim.sim.codes import OUT_SIZE
+
     n = 40
     rng = np.random.default_rng(seed)
     v_star, v_max, s_st = 15.0, 30.0, 5.0
@@ -310,7 +312,7 @@ def reference_case(n_steps=15000, log_every=10, seed=1):
         log_p=np.full((n_log, n), np.nan), log_v=np.full((n_log, n), np.nan),
         log_a=np.full((n_log, n), np.nan), log_s=np.full((n_log, n), np.nan),
         log_u=np.full((n_log, k), np.nan), eb_steps=np.zeros(n, dtype=np.int64),
-        events=np.zeros((1000, 3), dtype=np.int64), out=np.zeros(8),
+        events=np.zeros((1000, 3), dtype=np.int64), out=np.zeros(OUT_SIZE),
     )
 
 
@@ -321,11 +323,12 @@ def _fresh(case):
 
 def run_kernel(case):
     """Run the numba kernel on a copy of ``case``; return (arguments after the run, seconds)."""
-    from ringsim._kernel import simulate_kernel
-
     args = _fresh(case)
+    groups = groups_from_flat(args)  # the same arrays, as the kernel's named groups
+    from ringsim.sim._kernel import simulate_kernel
+
     t = time.perf_counter()
-    simulate_kernel(**args)
+    simulate_kernel(*groups)
     return args, time.perf_counter() - t
 
 

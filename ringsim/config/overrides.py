@@ -11,7 +11,6 @@ the caller can say so.
 
 from __future__ import annotations
 
-import copy
 import tomllib
 
 from ..errors import ScenarioError
@@ -91,7 +90,7 @@ def apply_overrides(d, overrides, replaced=None):
         raise ScenarioError(f"overrides must be a list of \"key=value\" strings, got "
                             f"{type(overrides).__name__}")
     items = [_parse(item) for item in overrides]
-    d = copy.deepcopy(d)
+    d = _copy_tables(d)
     for parts, value in items:
         key = ".".join(parts)
         if parts[0] == "perturbation" and len(parts) > 1:
@@ -121,6 +120,17 @@ def apply_overrides(d, overrides, replaced=None):
         if dropped and replaced is not None:
             replaced.append((key, dropped))
     return d
+
+
+def _copy_tables(node):
+    """Copy of the tables and arrays of a parsed document; the values (str, numbers, dates:
+    immutable) are shared.  ``copy.deepcopy`` does the same with a memo, several times slower
+    on the per-point path of a sweep."""
+    if isinstance(node, dict):
+        return {k: _copy_tables(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_copy_tables(v) for v in node]
+    return node
 
 
 def _perturbation_slot(d, number, key):

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..errors import DesignError, ParameterError
 from ..presets import PAPER_GAMMA
@@ -48,6 +47,8 @@ def h2_norm_squared(A_r, H_r, Q_r):
     if poles.real.max() >= -HURWITZ_TOL:
         raise DesignError(f"the closed loop is not asymptotically stable on Σ s̃ = 0 (largest "
                           f"pole real part {poles.real.max():.3g}); its H2 norm is infinite")
+    import scipy.linalg as sla  # here, not at import: a sweep worker never designs
+
     P = sla.solve_continuous_lyapunov(A_r.T, -Q_r)
     P = 0.5 * (P + P.T)
     return float(np.trace(H_r.T @ P @ H_r)), P

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from ..errors import ParameterError
 from ..model.formation import Formation, check_count, rotation_classes
@@ -37,6 +36,8 @@ def pole_distance(p, q):
     if p.shape != q.shape or p.ndim != 1:
         raise ParameterError(f"pole sets must be 1-D of equal length, got {p.shape} and "
                              f"{q.shape}")
+    from scipy.optimize import linear_sum_assignment  # scipy.optimize: ~0.15 s to import
+
     cost = np.abs(p[:, None] - q[None, :])
     rows, cols = linear_sum_assignment(cost)
     return float(cost[rows, cols].max())

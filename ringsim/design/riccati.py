@@ -23,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..errors import DesignError
 from .ring import HURWITZ_TOL, sorted_poles
@@ -87,6 +86,8 @@ def _shift(A):
 
 def _sda(A, G, Q):
     """``(P, iterations)`` by the doubling algorithm, or None if it does not converge."""
+    import scipy.linalg as sla  # here, not at import: a sweep worker never designs
+
     m = A.shape[0]
     gamma = _shift(A)
     eye = np.eye(m)
@@ -161,6 +162,8 @@ def solve_care(A, B, Q, R):
             if rel <= RESIDUAL_RTOL and poles.real.max() < -HURWITZ_TOL:
                 return CareSolution(P=P, method="sda", residual=rel, iterations=iterations,
                                     poles=poles)
+        import scipy.linalg as sla
+
         try:
             P = sla.solve_continuous_are(A, B, Q, R)
         except (np.linalg.LinAlgError, ValueError) as exc:

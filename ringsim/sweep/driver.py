@@ -29,21 +29,23 @@ The summary: :mod:`ringsim.sweep.summary`.
 
 from __future__ import annotations
 
+import importlib
 import math
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import ParameterError, ResultFileError, RingsimError, SweepError
 from ..io.atomic import check_output, remove_stale_parts
-from ..parallel import CONNECT_TIMEOUT, make_executor
+from ..parallel import CONNECT_TIMEOUT, cpu_count, make_executor, start_forkserver
 from ..progress import progress_bar
 from .definition import Sweep
 from .parsing import load_sweep
 from .journal import WorkDir
 from .records import failed_record
 from .summary import summarise
-from .tasks import PRELOAD, Chunk, chunks, plan_designs, run_chunk, warm_up
+from .tasks import PRELOAD, Chunk, plan_designs, run_chunk, warm_up
 
 __all__ = ["run_sweep", "SweepOutcome"]
 
@@ -140,8 +142,29 @@ def _open_work(work, sweep, resume, force, save_trajectories):
     return True
 
 
-def _tasks(sweep, pending, keys, gains, size, trajectories):
-    """The chunks of ``pending`` points, grouped by design so each ships one gain."""
+#: Largest chunk of runs per task when the size is not given.
+MAX_CHUNK = 32
+
+
+def chunk_sizes(total, workers, size=None):
+    """Sizes of the chunks ``total`` runs are cut into.
+
+    A given ``size`` is used throughout.  Otherwise each chunk is a quarter of a worker's
+    share of what is left (at most :data:`MAX_CHUNK`, at least 1): large chunks while there
+    is much to do (few round trips), ever smaller ones at the end, so the workers finish
+    together instead of one running a last large chunk alone.
+    """
+    left = total
+    while left > 0:
+        n = size or max(1, min(MAX_CHUNK, math.ceil(left / (4 * workers))))
+        n = min(n, left)
+        yield n
+        left -= n
+
+
+def _tasks(sweep, pending, keys, gains, size, workers, trajectories):
+    """The chunks of ``pending`` points (sized by :func:`chunk_sizes`), ordered by design so
+    a chunk ships one gain, two where it spans the change of design."""
     from ..design.search import formation_cache
 
     base_doc, base_dir = sweep._base_doc, sweep.base_dir
@@ -149,12 +172,16 @@ def _tasks(sweep, pending, keys, gains, size, trajectories):
     by_key = {}
     for index in pending:
         by_key.setdefault(keys[index], []).append(index)
-    for key, indices in by_key.items():
-        for part in chunks(indices, size):
-            points = tuple((i, sweep.run_id_of(i), sweep.point(i).overrides, key) for i in part)
-            yield Chunk(base_doc=base_doc, base_dir=base_dir, points=points,
-                        gains={} if key is None else {key: gains[key]},
-                        trajectories=trajectories, formations=formations)
+    order = [i for indices in by_key.values() for i in indices]
+    start = 0
+    for n in chunk_sizes(len(order), workers, size):
+        part = order[start:start + n]
+        start += n
+        points = tuple((i, sweep.run_id_of(i), sweep.point(i).overrides, keys[i]) for i in part)
+        used = {keys[i] for i in part} - {None}
+        yield Chunk(base_doc=base_doc, base_dir=base_dir, points=points,
+                    gains={key: gains[key] for key in used}, trajectories=trajectories,
+                    formations=formations)
 
 
 def _design(sweep, pending, record):
@@ -205,12 +232,14 @@ def _run_pending(sweep, work, pending, records, options, reused):
             ex = make_executor(options["workers"], options["scheduler"],
                                options["dask_local"], initializer=warm_up, preload=PRELOAD,
                                timeout=options["timeout"], dashboard=options["dashboard"])
+        # The summary's statistics import scipy.stats (~0.3 s): meanwhile, not after the runs.
+        threading.Thread(target=importlib.import_module, args=("scipy.stats",),
+                         daemon=True).start()
         keys, gains, runnable, designs = _design(sweep, pending, record)
         if not runnable:
             return ran, sim_time, designs, "none (every pending run failed its design)"
-        size = options["chunksize"] or max(1, min(32, math.ceil(len(runnable) /
-                                                                (4 * ex.workers))))
-        tasks = _tasks(sweep, runnable, keys, gains, size, options["trajectories"])
+        tasks = _tasks(sweep, runnable, keys, gains, options["chunksize"], ex.workers,
+                       options["trajectories"])
         for results in ex.imap_unordered(run_chunk, tasks):
             record([r for r, _ in results],
                    {r["run_id"]: t for r, t in results if t is not None})
@@ -219,6 +248,15 @@ def _run_pending(sweep, work, pending, records, options, reused):
         bar.close()
         if own and ex is not None:
             ex.close(cancel=True)
+
+
+def _local_pool(workers, scheduler, dask_local, executor):
+    """Whether these options run on a local process pool."""
+    if executor is not None or scheduler is not None or dask_local:
+        return False
+    if workers is None:
+        return cpu_count() > 1
+    return isinstance(workers, int) and not isinstance(workers, bool) and workers > 1
 
 
 def run_sweep(sweep, output, workers=None, scheduler=None, dask_local=False, resume=False,
@@ -263,6 +301,10 @@ def run_sweep(sweep, output, workers=None, scheduler=None, dask_local=False, res
     SweepOutcome
     """
     start = time.perf_counter()
+    if _local_pool(workers, scheduler, dask_local, executor):
+        start_forkserver(PRELOAD)  # its imports overlap the loading, validation and designs
+    elif dask_local and executor is None and scheduler is None:
+        start_forkserver(("distributed", *PRELOAD))  # the LocalCluster forks from it
     if not isinstance(sweep, Sweep):
         sweep = load_sweep(sweep, progress=progress)
     if resume and force:

@@ -19,9 +19,11 @@ CONFIDENCE = 0.95
 
 
 def _t(n):
-    from scipy.stats import t
+    """Student-t quantile of the interval (``scipy.special.stdtrit``: the same value as
+    ``scipy.stats.t.ppf`` without building a distribution object per call)."""
+    from scipy.special import stdtrit
 
-    return float(t.ppf(0.5 + CONFIDENCE / 2, n - 1))
+    return float(stdtrit(n - 1, 0.5 + CONFIDENCE / 2))
 
 
 def _finite(values):

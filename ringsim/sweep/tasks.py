@@ -14,21 +14,20 @@ trajectories when asked.
 
 from __future__ import annotations
 
-import itertools
 import time
 from dataclasses import dataclass
 
 from ..errors import RingsimError, SweepError
+from ..parallel import WORKER_PRELOAD
 
 __all__ = ["Chunk", "run_chunk", "plan_designs", "warm_up", "PRELOAD", "DESIGN_DOMAINS"]
 
 #: Sections whose keys can change a design (n, AV ids, drivers, v*, γ).
 DESIGN_DOMAINS = frozenset({"ring", "hdv", "av", "limits"})
 
-#: Modules a local pool's forkserver imports before forking workers (the last one runs a tiny
-#: simulation, so the compiled kernel is loaded once, before the fork).
-PRELOAD = ("numba", "scipy.linalg", "h5py", "ringsim.sim", "ringsim.sim._kernel",
-           "ringsim.sweep.tasks", "ringsim.sweep._preload")
+#: Modules a local pool's forkserver imports before forking workers (see
+#: :data:`ringsim.parallel.WORKER_PRELOAD`).
+PRELOAD = WORKER_PRELOAD
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,9 +154,3 @@ def warm_up():
                                "integrator": {"horizon": 0.02, "log_interval": 0.01}})
     simulate(tiny)
     return os.getpid()
-
-
-def chunks(items, size):
-    """``items`` in consecutive chunks of at most ``size``."""
-    it = iter(items)
-    return list(iter(lambda: tuple(itertools.islice(it, size)), ()))
