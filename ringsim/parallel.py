@@ -265,10 +265,16 @@ def _local_cluster(LocalCluster, n, processes, dashboard, preload):
 
     import dask
 
-    # Workers sample their own stacks every 10 ms for the dashboard's profile by default;
-    # on a busy core that costs the runs several per cent, and nobody reads it without a
-    # dashboard.
-    options = {} if dashboard else {"distributed.worker.profile.enabled": False}
+    # Without a dashboard nobody reads Dask's diagnostics, and by default they cost: workers
+    # sample their stacks every 10 ms (several per cent of the runs on a busy core), and the
+    # scheduler, which lives in this process, keeps ~12 kB of logs per task (transitions,
+    # task stream, computations): 24 MB per 2000 tasks, growing with the sweep.
+    options = {} if dashboard else {
+        "distributed.worker.profile.enabled": False,
+        "distributed.admin.low-level-log-length": 10,
+        "distributed.admin.log-length": 100,
+        "distributed.scheduler.dashboard.tasks.task-stream-length": 10,
+        "distributed.diagnostics.computations.max-history": 1}
     if processes and "forkserver" in multiprocessing.get_all_start_methods():
         start_forkserver(("distributed", *preload))
         options["distributed.worker.multiprocessing-method"] = "forkserver"

@@ -20,19 +20,33 @@ def ranking():
 
 def test_formations_and_J2(ranking):
     s = rs.scenario_from_dict(SCENARIO)
-    assert ranking.names[:4] == ("uniform", "platoon", "optimal", "worst")
-    assert len(ranking.names) == 8 and len({rs.Formation(12, a).canonical().avs
-                                            for a in ranking.avs[4:]}) == 4
+    # on this ring the search finds exactly the built formations: each enters once
+    assert ranking.names[:2] == ("uniform = optimal", "platoon = worst")
+    assert len(ranking.names) == 6 and len({rs.Formation(12, a).canonical().avs
+                                            for a in ranking.avs[2:]}) == 4
     ring = rs.design_gain(s).ring
     for avs, J in zip(ranking.avs, ranking.J2):
         assert J == pytest.approx(rs.cooperative_gain(ring.with_avs(avs), s.av.gamma).J,
                                   rel=1e-12)
-    assert ranking.J2[2] == ranking.J2.max() and ranking.J2[3] == ranking.J2.min()
+    assert ranking.J2[0] == ranking.J2.max() and ranking.J2[1] == ranking.J2.min()
+
+
+def test_a_searched_formation_equal_to_a_built_one_enters_once():
+    from ringsim.sweep.ranking import _formations
+
+    s = rs.scenario_from_dict(SCENARIO)
+    assert s.with_overrides([("av.formation", "optimal")]).avs == s.avs  # uniform is optimal
+    shifted = s.with_overrides([("av.start", 2)])  # uniform {2, 6, 10}: not the searched ids
+    found = _formations(shifted, 2, 0)
+    # the platoon {1, 2, 3} still is exactly the worst
+    assert [name for name, _ in found][:3] == ["uniform", "platoon = worst", "optimal"]
+    ids = [tuple(a) for _, a in found]
+    assert len(set(ids)) == len(ids) == 5
 
 
 def test_means_are_those_of_the_runs(ranking):
     base = rs.scenario_from_dict(SCENARIO)
-    for j in (0, 5):
+    for j in (0, 4):
         costs = []
         for pos in ranking.positions:
             run = rs.simulate(base.with_overrides([("av.ids", list(ranking.avs[j])),
@@ -59,8 +73,9 @@ def test_file_round_trip_and_figure(ranking, tmp_path):
     fig = plot.ranking(back)
     ax = fig.axes[0]
     labels = [t.get_text() for t in ax.texts]
-    assert labels == ["uniform", "platoon", "optimal", "worst"]
+    assert labels == ["uniform = optimal", "platoon = worst"]
     assert "Spearman" in ax.get_title() and "J2" in ax.get_xlabel()
+    assert ax.get_ylabel() == "mean LQ cost [-] (lower is better)"
     offsets = ax.collections[0].get_offsets()
     assert len(offsets) == 4  # the random family
 
@@ -75,5 +90,8 @@ def test_cli_and_its_errors(tmp_path, cli):
                          tmp_path / "r.png", "--json")
     assert code == 0, err
     assert (tmp_path / "r.h5").is_file() and (tmp_path / "r.png").is_file()
+    code, out, err = cli("plot", "ranking", tmp_path / "r.h5", "--metric", "settling_time",
+                         "-o", tmp_path / "ts.png", "--json")
+    assert code == 0 and (tmp_path / "ts.png").is_file(), err
     code, out, err = cli("rank-formations", path, "--noise-seeds", "0..2")
     assert code == 2 and len(err.splitlines()) == 1 and "noise.sigma" in err

@@ -212,7 +212,7 @@ def sweep_section(rep, quick, workers, bar, force):
     data = read_sweep(out)
     s = outcome.summary
     rep.section("5. Nonlinear sweep: platoon vs uniform",
-                f"{outcome.n_runs} runs ({data.axes}), {outcome.executor}, "
+                f"{outcome.n_runs} runs (axes: {', '.join(data.axes)}), {outcome.executor}, "
                 f"{outcome.wall_time:.1f} s wall. Settling time: last exit from the "
                 f"0.75 m/s band after the braking starts.\n\n")
     rep.add(_summary_table(s))

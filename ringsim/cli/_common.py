@@ -182,9 +182,12 @@ def _format_value(v, depth=1):
     if isinstance(v, float):
         return _format_number(v)
     if isinstance(v, list):
-        if v and isinstance(v[0], list):
-            return "\n" + "\n".join(pad + "  ".join(_format_value(x, depth + 1).rjust(10)
-                                                    for x in row) for row in v)
+        if v and all(isinstance(row, list) for row in v):  # a table: columns aligned
+            cells = [[_format_value(x, depth + 1) for x in row] for row in v]
+            widths = [max(len(row[j]) for row in cells if j < len(row))
+                      for j in range(max(len(row) for row in cells))]
+            return "\n" + "\n".join(pad + "  ".join(c.rjust(w) for c, w in zip(row, widths))
+                                     for row in cells)
         return ", ".join(_format_value(x, depth + 1) for x in v)
     if isinstance(v, dict):
         width = max((len(str(k)) for k in v), default=0)

@@ -25,6 +25,10 @@ _HELP = {
     "size": ("J of uniform and platoon against the ring size of a size-study file",
              "J of the uniform and the platoon formation against n, from a size-study file "
              "(ringsim size-study -o)."),
+    "ranking": ("J2 against the mean nonlinear metric of a ranking file",
+                "J2 of every formation of a ranking file (ringsim rank-formations -o) against "
+                "its mean LQ cost (or --metric) in the simulator, the named formations "
+                "labelled, with Spearman's rho in the title."),
     "poles": ("closed-loop poles of several formations (computed from driver options)",
               "Pole map of several formations (default: the platoon and the uniform formation "
               "of --k AVs) of the cooperative H2 loop, or of the ACC loop with --acc."),
@@ -33,7 +37,7 @@ _HELP = {
                "with --acc, with the violations of diminishing returns highlighted."),
 }
 _FILES = {"trajectories": "RUN.h5", "ring": "RUN.h5", "sweep": "SWEEP.h5", "grid": "GRID.h5",
-          "size": "SIZE.h5"}
+          "size": "SIZE.h5", "ranking": "RANKING.h5"}
 
 
 def _time_range(text):
@@ -80,6 +84,10 @@ def _add_file_kinds(kinds):
         if kind == "grid":
             p.add_argument("--which", choices=("best", "worst", "both"), default="both",
                            help="rows to draw (default both)")
+        if kind == "ranking":
+            p.add_argument("--metric", choices=("lq_cost", "settling_time", "lq_cost_rate"),
+                           default="lq_cost", help="nonlinear metric on the y axis (default "
+                                                   "lq_cost)")
         p.set_defaults(func=run)
 
 
@@ -171,6 +179,10 @@ def run(args):
         from ..design.studyfiles import read_size_study
 
         fig = plot.size_study(read_size_study(args.file))
+    elif args.kind == "ranking":
+        from ..sweep.ranking import read_ranking
+
+        fig = plot.ranking(read_ranking(args.file), metric=args.metric)
     elif args.kind == "poles":
         fig = _poles_figure(args)
     else:

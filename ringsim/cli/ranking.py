@@ -82,6 +82,7 @@ def run(args):
     if args.json:
         out["table"] = rows
     else:
-        out["table"] = [[x["name"], ",".join(map(str, x["avs"])), x["J2"],
-                         x["lq_cost_mean"], x["settling_time_mean"]] for x in rows]
+        out["table"] = [["formation", "AVs", "J2", "LQ cost", "settling [s]"]] + [
+            [x["name"], ",".join(map(str, x["avs"])), x["J2"], x["lq_cost_mean"],
+             x["settling_time_mean"]] for x in rows]  # means over the positions (and seeds)
     return out

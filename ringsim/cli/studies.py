@@ -264,7 +264,9 @@ def run_poles(args):
     else:
         r = pole_invariance(args.n, args.k, *coeffs, loop="cooperative", gamma=args.gamma)
     return {**_describe(r.function), "k": args.k, "loop": r.loop, "n_classes": r.n_classes,
-            "max_distance": r.max_distance, "pair": [list(p.avs) for p in r.pair],
+            "max_distance": r.max_distance,
+            "farthest_pair": {"formation A": list(r.pair[0].avs),
+                              "formation B": list(r.pair[1].avs)},
             "tol": args.tol, "invariant": r.max_distance <= args.tol}
 
 
@@ -278,8 +280,11 @@ def run_size(args):
                    **_objective(args))
     if args.output:
         write_size_study(args.output, s, force=args.force, **inputs)
-    out = {**s.inputs, "k": s.k_values, "sizes": s.sizes, "J_uniform": s.J_uniform,
-           "J_platoon": s.J_platoon, "uniform_better": s.uniform_better}
+    def by_k(values):  # one labelled row per k, its columns the sizes
+        return {f"k={k}": list(row) for k, row in zip(s.k_values, values)}
+
+    out = {**s.inputs, "k": s.k_values, "sizes": s.sizes, "J_uniform": by_k(s.J_uniform),
+           "J_platoon": by_k(s.J_platoon), "uniform_better": by_k(s.uniform_better)}
     out["alpha"] = [out.pop("alpha1"), out.pop("alpha2"), out.pop("alpha3")]
     if args.output:
         out["output"] = str(args.output)

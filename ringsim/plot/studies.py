@@ -373,12 +373,15 @@ def ranking(result, metric="lq_cost", ax=None):
     for name, xj, yj in zip(result.names, J, y):
         if name.startswith("random"):
             continue
-        ax.scatter([xj], [yj], s=30, marker=formation_marker(name), color=formation_colour(name),
+        kind = name.split(" = ")[0]  # "uniform = optimal": the built formation's style
+        ax.scatter([xj], [yj], s=30, marker=formation_marker(kind), color=formation_colour(kind),
                    edgecolors="k", linewidths=0.5, label=name, zorder=3)
         ax.annotate(name, (xj, yj), xytext=(4, 3), textcoords="offset points", fontsize=6)
     units = {"lq_cost": "[-]", "settling_time": "[s]", "lq_cost_rate": "[1/s]"}
     ax.set_xlabel(f"J2 [{J_UNITS}] (higher is better)")
-    ax.set_ylabel(f"mean {metric.replace('_', ' ')} {units.get(metric, '')} (lower is better)")
+    words = {"lq_cost": "LQ cost", "settling_time": "settling time",
+             "lq_cost_rate": "LQ cost rate"}
+    ax.set_ylabel(f"mean {words.get(metric, metric)} {units.get(metric, '')} (lower is better)")
     c = result.correlations.get(metric, {})
     rho = "-" if c.get("rho") is None else f"{c['rho']:.3f}"
     p = "-" if c.get("p") is None else f"{c['p']:.2g}"

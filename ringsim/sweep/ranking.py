@@ -107,12 +107,20 @@ class Ranking:
         return tuple(Formation(self.scenario.n, a).kind for a in self.avs)
 
     def best(self, metric="lq_cost"):
-        """Name of the formation with the lowest mean ``metric``."""
+        """Name of the formation with the lowest mean ``metric``.
+
+        Parameters
+        ----------
+        metric : {"lq_cost", "settling_time", "lq_cost_rate"}
+            A metric of :data:`RANK_METRICS`.
+        """
         return self.names[int(np.nanargmin(self.means[metric]))]
 
 
 def _formations(scenario, random, seed):
-    """``[(name, ids)]``: uniform, platoon, optimal, worst and ``random`` distinct draws."""
+    """``[(name, ids)]``: uniform, platoon, optimal, worst (a searched formation that is
+    exactly a built one joins its name: ``"uniform = optimal"``) and ``random`` draws of
+    distinct rotation classes."""
     n, av = scenario.n, scenario.av
     k = scenario.k
     start = {kind: av.start if av.formation == kind and av.start else 1
@@ -120,8 +128,13 @@ def _formations(scenario, random, seed):
     named = [("uniform", uniform(n, k, start["uniform"]).avs),
              ("platoon", platoon(n, k, start["platoon"]).avs)]
     for kind in ("optimal", "worst"):
-        s = scenario.with_overrides([("av.formation", kind)])
-        named.append((kind, s.avs))
+        ids = scenario.with_overrides([("av.formation", kind)]).avs
+        same = [j for j, (_, other) in enumerate(named) if tuple(other) == tuple(ids)]
+        if same:  # one formation enters the correlation once: "uniform = optimal"
+            name, other = named[same[0]]
+            named[same[0]] = (f"{name} = {kind}", other)
+        else:
+            named.append((kind, ids))
     seen = {canonical(n, ids) for _, ids in named}
     rng_seed, out = seed, list(named)
     while len(out) < len(named) + random:
@@ -233,7 +246,17 @@ def _rank(scenario, formations, J2, table, positions, noise_seeds, seed):
 
 
 def write_ranking(path, ranking, force=False):
-    """Write a :class:`Ranking` to ``path`` (HDF5 format ``ringsim-ranking``, atomic)."""
+    """Write a :class:`Ranking` to ``path`` (HDF5 format ``ringsim-ranking``, atomic).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write (atomically).
+    ranking : Ranking
+        From :func:`rank_formations`.
+    force : bool
+        Overwrite an existing file.
+    """
     if not isinstance(ranking, Ranking):
         raise ParameterError(f"ranking must be a Ranking, got {type(ranking).__name__}")
     import h5py
@@ -264,7 +287,13 @@ def write_ranking(path, ranking, force=False):
 
 
 def read_ranking(path):
-    """Read a file written by :func:`write_ranking` (checked against :data:`LAYOUT`)."""
+    """Read a file written by :func:`write_ranking` (checked against :data:`LAYOUT`).
+
+    Parameters
+    ----------
+    path : str or Path
+        A file of format ``ringsim-ranking``.
+    """
     from ..config.toml import parse_toml
     from ..errors import ResultFileError, ScenarioError
     from ..sim.scenario import scenario_from_dict
