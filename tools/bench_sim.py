@@ -17,7 +17,7 @@ delay, lag, saturation, emergency braking, a braking perturbation):
 5. the cost per vehicle-step against n up to 10⁴ (ACC-controlled AVs: the H2 design is cubic
    in n), which should stay flat.
 
-    python tools/bench_sim.py [--repeat 20] [--skip-cli] [--skip-sizes]
+    python tools/bench_sim.py [--repeat 50] [--skip-cli] [--skip-sizes]
 """
 
 from __future__ import annotations
@@ -262,7 +262,7 @@ def sizes(sc):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=20, help="kernel repeats (best of)")
+    ap.add_argument("--repeat", type=int, default=50, help="kernel repeats (best of)")
     ap.add_argument("--loops", type=int, default=5, help="repeats of the 40-call loop")
     ap.add_argument("--skip-cli", action="store_true", help="skip the `ringsim run` timing")
     ap.add_argument("--skip-sizes", action="store_true", help="skip the ring-size scan")

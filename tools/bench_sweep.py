@@ -168,9 +168,15 @@ def main(argv=None):
     ap.add_argument("--no-big", action="store_true", help="skip the 10⁴-run sweeps")
     ap.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
                     help="draw the scaling figure (runs/s vs workers and sweep size)")
+    ap.add_argument("--plot-only", action="store_true", help="with --plot: only the figure")
     opts = ap.parse_args(argv)
     w = opts.workers
     ok = True
+    if opts.plot and opts.plot_only:
+        with tempfile.TemporaryDirectory() as tmp:
+            plot_scaling(Bench(tmp, w), opts, SingleRun(monte_carlo_text(25), opts.sample).time(),
+                         opts.plot)
+        return 0
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} before")
 
     mc = monte_carlo_text(25)
@@ -189,7 +195,8 @@ def main(argv=None):
             outs["pool"] = pool["out"]
             t2 = sample.time()
             row = {"cli": 2000 * (t0 + t1) / 2 / w / wall_cli,
-                   "pool": 2000 * (t1 + t2) / 2 / w / pool["wall"]}
+                   "pool": 2000 * (t1 + t2) / 2 / w / pool["wall"],
+                   "busy": pool["sim_time"] / (w * pool["wall"])}
             text = (f"   round {r + 1}: single run {1e3 * t0:.2f}/{1e3 * t1:.2f}/"
                     f"{1e3 * t2:.2f} ms; `ringsim sweep` {wall_cli:.2f} s = "
                     f"{100 * row['cli']:.1f} %; run_sweep {pool['wall']:.2f} s = "
@@ -199,6 +206,7 @@ def main(argv=None):
                 dask = b.child(mc, dask=True)
                 outs["Dask"] = dask["out"]
                 row["dask"] = dask["wall"] / pool["wall"]
+                row["dask_rss"] = dask["rss"]
                 text += f"; Dask {dask['wall']:.2f} s = {row['dask']:.2f}× the pool"
             rows.append(row)
             print(text)
@@ -209,6 +217,9 @@ def main(argv=None):
               f"{100 * span['cli'][1]:.1f}]; run_sweep {100 * med['pool']:.1f} % "
               f"[{100 * span['pool'][0]:.1f}–{100 * span['pool'][1]:.1f}]   (target ≥ "
               f"{100 * EFFICIENCY_TARGET:.0f} %, start-up included)")
+        print(f"   workers busy simulating (Σ simulate / (W × wall), measured during the "
+              f"sweep, so independent of the machine's drift): {100 * med['busy']:.1f} % "
+              f"[{100 * span['busy'][0]:.1f}–{100 * span['busy'][1]:.1f}]")
         ok &= med["pool"] >= EFFICIENCY_TARGET
         if not opts.no_dask:
             print(f"4. Dask LocalCluster of {w} against the pool on the same 2000 runs: "
@@ -234,10 +245,11 @@ def main(argv=None):
         paths = [serial["out"], *outs.values()]
         if not opts.no_dask and not opts.no_big:
             dbig = b.child(sized_text(10000), dask=True)
-            flat = dbig["rss"] / mid["rss"]
+            d2000 = statistics.median(r["dask_rss"] for r in rows)
+            flat = dbig["rss"] / d2000
             print(f"   10⁴ runs on Dask: {dbig['wall']:.1f} s "
                   f"({dbig['runs'] / dbig['wall']:.0f} runs/s), driver "
-                  f"{mib(dbig['rss'])} = {flat:.2f}× the 2000-run pool sweep")
+                  f"{mib(dbig['rss'])} = {flat:.2f}× the 2000-run Dask sweep ({mib(d2000)})")
             ok &= flat <= MEMORY_TARGET
         same = identical(paths)
         print(f"5. serial ({serial['wall']:.2f} s), {', '.join(outs)} tables identical: {same}")
@@ -273,10 +285,11 @@ def _rate(b, runs, workers, dask):
 
 
 def draw(by_workers, by_size, workers, single_rate, w, path):
-    from ringsim.plot.style import (DOUBLE, OTHER_COLOURS, PALETTE, new_figure, save, style,
-                                    styled)
+    from ringsim.plot.style import (CONTEXT_COLOUR, DOUBLE, OTHER_COLOURS, new_figure, save,
+                                    style, styled)
 
-    kinds = {"pool": (PALETTE[0], "o", "-"), "Dask": (PALETTE[1], "s", "--")}
+    # executors are not formations: dark greys told apart by marker and line style
+    kinds = {"pool": (OTHER_COLOURS[0], "o", "-"), "Dask": (OTHER_COLOURS[1], "s", "--")}
 
     @styled
     def figure():
@@ -284,14 +297,14 @@ def draw(by_workers, by_size, workers, single_rate, w, path):
         for k, rates in by_workers.items():
             c, m, ls = kinds[k]
             ax1.plot(workers, rates, color=c, marker=m, ls=ls, label=k)
-        ax1.plot(workers, [single_rate * n for n in workers], color=OTHER_COLOURS[1], ls=":",
+        ax1.plot(workers, [single_rate * n for n in workers], color=CONTEXT_COLOUR, ls=":",
                  label="ideal (workers × 1 / single run)")
         ax1.set(xlabel="workers", ylabel="runs per second", xticks=workers,
                 title="(a) 2000 runs against workers")
         for k, rates in by_size.items():
             c, m, ls = kinds[k]
             ax2.plot(PLOT_SIZES, rates, color=c, marker=m, ls=ls, label=k)
-        ax2.axhline(single_rate * w, color=OTHER_COLOURS[1], ls=":",
+        ax2.axhline(single_rate * w, color=CONTEXT_COLOUR, ls=":",
                     label=f"ideal ({w} workers)")
         ax2.set(xscale="log", xlabel="runs in the sweep", ylabel="runs per second",
                 title=f"(b) {w} workers against sweep size")

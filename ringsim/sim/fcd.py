@@ -362,8 +362,19 @@ def export_fcd(run_path, out_path, force=False, precision=DEFAULT_PRECISION):
 def write_fcd(run_path, out_path, force=False, precision=DEFAULT_PRECISION):
     """Write a run file as SUMO floating-car data (``ringsim export fcd``).
 
-    The same as :func:`export_fcd` (see it for the parameters and errors), returning only
-    the path.
+    The same as :func:`export_fcd` (see it for the errors), returning only the path.
+
+    Parameters
+    ----------
+    run_path : str or Path
+        Run file (``ringsim run -o``).
+    out_path : str or Path
+        FCD file to write (atomically: a failed export leaves nothing behind).
+    force : bool
+        Overwrite an existing ``out_path``.
+    precision : int
+        Decimals of positions [m], speeds [m/s], accelerations [m/s²] and angles [deg]
+        (0 to 17).
 
     Returns
     -------

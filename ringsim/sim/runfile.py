@@ -200,6 +200,11 @@ def _check_consistent(f, scenario, where):
 def read_run(path):
     """Read a run file written by :func:`write_run`, checked against the layout.
 
+    Parameters
+    ----------
+    path : str or Path
+        A run file (format ``ringsim-run``) written by :func:`write_run` or ``ringsim run -o``.
+
     Returns
     -------
     Run

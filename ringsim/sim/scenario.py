@@ -319,7 +319,18 @@ class Scenario:
         return out
 
     def with_overrides(self, overrides):
-        """A new scenario with ``"key=value"`` overrides applied (validated like a file)."""
+        """A new scenario with ``"key=value"`` overrides applied (validated like a file).
+
+        Parameters
+        ----------
+        overrides : sequence of str or of (str, object)
+            ``"key=value"`` strings with the value in TOML syntax (``"av.delay=0.1"``,
+            ``"perturbation.2.vehicle=7"``), or ``(key, value)`` pairs; validated like a file.
+
+        Returns
+        -------
+        Scenario
+        """
         return scenario_from_dict(apply_overrides(scenario_to_dict(self), overrides))
 
 
@@ -399,7 +410,18 @@ def scenario_from_dict(d):
 
 
 def scenario_to_dict(s):
-    """The resolved scenario as a TOML-ready dict (None values left out)."""
+    """The resolved scenario as a TOML-ready dict (None values left out).
+
+    Parameters
+    ----------
+    s : Scenario
+        The scenario to convert.
+
+    Returns
+    -------
+    dict
+        Sections, TOML-ready; reads back to an equal scenario.
+    """
     def section(obj):
         return {f: getattr(obj, f) for f in _field_names(type(obj))
                 if getattr(obj, f) is not None}

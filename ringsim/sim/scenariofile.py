@@ -49,7 +49,17 @@ __all__ = ["load_scenario", "scenario_from_dict", "scenario_to_dict", "scenario_
 
 
 def scenario_to_toml(s):
-    """Full TOML text of a scenario: every resolved key, reads back to an equal scenario."""
+    """Full TOML text of a scenario: every resolved key, reads back to an equal scenario.
+
+    Parameters
+    ----------
+    s : Scenario
+        The scenario to write.
+
+    Returns
+    -------
+    str
+    """
     return dumps(scenario_to_dict(s))
 
 

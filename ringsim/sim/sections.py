@@ -69,6 +69,8 @@ class HdvConfig:
     Parameters
     ----------
     model : {"ovm", "idm"}
+        Car-following law of the human drivers: the optimal velocity model or the intelligent
+        driver model (spec §2).
     params : tuple of (str, float)
         Nominal parameters in the model's field order (missing ones take the defaults of
         :data:`ringsim.presets.HDV_NOMINAL`); units as in :data:`ringsim.presets.HDV_UNITS`.

@@ -279,7 +279,13 @@ class Sweep:
         return hashes
 
     def coords(self, index):
-        """``(axis key, value)`` pairs of point ``index``."""
+        """``(axis key, value)`` pairs of point ``index``.
+
+        Parameters
+        ----------
+        index : int
+            Point index, 0..size-1, in expansion order (the last axis varies fastest).
+        """
         out = []
         for a, size in zip(reversed(self.axes), reversed(self._shape)):
             index, j = divmod(index, size)
@@ -287,18 +293,38 @@ class Sweep:
         return tuple(reversed(out))
 
     def point(self, index):
-        """The :class:`SweepPoint` of ``index`` (0..size-1)."""
+        """The :class:`SweepPoint` of ``index`` (0..size-1).
+
+        Parameters
+        ----------
+        index : int
+            Point index, 0..size-1, in expansion order (the last axis varies fastest).
+        """
         coords = self.coords(index)
         pairs = tuple(kv for a, (_, v) in zip(self.axes, coords) for kv in a.overrides(v))
         return SweepPoint(index=index, run_id=format(int(self._ids[index]), "016x"),
                           coords=coords, overrides=pairs, sweep=self)
 
     def run_id_of(self, index):
-        """Run id of point ``index``."""
+        """Run id of point ``index``.
+
+        Parameters
+        ----------
+        index : int
+            Point index, 0..size-1, in expansion order (the last axis varies fastest).
+        """
         return format(int(self._ids[index]), "016x")
 
     def scenario_of(self, overrides, label="(point)"):
-        """The base scenario with ``(key, value)`` overrides applied and validated."""
+        """The base scenario with ``(key, value)`` overrides applied and validated.
+
+        Parameters
+        ----------
+        overrides : sequence of (str, object)
+            (dotted key, value) pairs applied to the base scenario in order.
+        label : str
+            Name of the point in the error message.
+        """
         try:
             d = _resolve_gains(apply_overrides(self._base_doc, list(overrides)), self.base_dir)
             return scenario_from_dict(d)
@@ -321,7 +347,14 @@ class Sweep:
         return tuple(a.key for a in self.axes)
 
     def axis(self, key):
-        """The :class:`Axis` of ``key``."""
+        """The :class:`Axis` of ``key``.
+
+        Parameters
+        ----------
+        key : str
+            An axis key as written under ``[axes]`` (``"perturbation.1.vehicle"``,
+            ``"formation"``).
+        """
         for a in self.axes:
             if a.key == key:
                 return a

@@ -270,7 +270,13 @@ class SweepData:
         return len(self.columns["run"])
 
     def trajectory(self, run_id):
-        """``{"time", "vehicle", "position", "velocity"}`` arrays of one run."""
+        """``{"time", "vehicle", "position", "velocity"}`` arrays of one run.
+
+        Parameters
+        ----------
+        run_id : str
+            A run id of :attr:`trajectories` (stored with ``--save-trajectories``).
+        """
         return read_trajectory(self.path, run_id)
 
 
@@ -289,6 +295,12 @@ _KIND = {"float": "fiu", "bool": "iub", "int": "iu"}
 
 def read_sweep(path):
     """Read a sweep file written by :func:`write_sweep`, checked against the layout.
+
+    Parameters
+    ----------
+    path : str or Path
+        A sweep file (format ``ringsim-sweep``); a sweep still running or interrupted is a
+        ResultFileError that says how to resume it.
 
     Returns
     -------
@@ -352,6 +364,12 @@ def sweep_table(path):
     One row per run, indexed by ``run`` (the expansion index), with the columns ``run_id``,
     every axis, ``avs``, ``formation_kind``, ``status``, ``error`` and the metrics;
     ``settled`` and ``collided`` are booleans.  Units: ``df.attrs["units"]``.
+
+    Parameters
+    ----------
+    path : str or Path
+        A sweep file (format ``ringsim-sweep``); a sweep still running or interrupted is a
+        ResultFileError that says how to resume it.
     """
     import pandas as pd
 
