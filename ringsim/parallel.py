@@ -23,6 +23,7 @@ happened, raised from :meth:`results`.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import itertools
 import multiprocessing
 import os
@@ -33,12 +34,11 @@ from . import validate
 from .errors import OptionalDependencyError, ParameterError, SweepError
 
 __all__ = ["SerialExecutor", "PoolExecutor", "DaskExecutor", "make_executor", "cpu_count",
-           "map_ordered", "single_threaded_blas", "start_forkserver", "CONNECT_TIMEOUT",
-           "WORKER_PRELOAD"]
+           "map_ordered", "single_threaded_blas", "start_forkserver", "start_workers_early",
+           "CONNECT_TIMEOUT", "WORKER_PRELOAD"]
 
-#: What a local pool's forkserver imports for ringsim's workers before it forks them:
-#: :mod:`ringsim.sweep._preload` imports the sweep tasks with the simulator and loads the
-#: compiled kernel, so each worker starts with them in memory.
+#: What the forkserver imports before forking ringsim's workers: the sweep tasks, the
+#: simulator and the compiled kernel (:mod:`ringsim.sweep._preload`).
 WORKER_PRELOAD = ("ringsim.sweep._preload",)
 
 #: Seconds to wait for a Dask scheduler before giving up (``--connect-timeout``).
@@ -255,9 +255,36 @@ def start_forkserver(preload=()):
     forkserver.ensure_running()
 
 
+def start_workers_early(workers=None, scheduler=None, dask_local=False):
+    """:func:`start_forkserver` with :data:`WORKER_PRELOAD` for the executor that
+    :func:`make_executor` builds from these options (none for in-process or remote runs)."""
+    if dask_local and scheduler is None:  # the LocalCluster's workers fork from it too
+        start_forkserver(("distributed", *WORKER_PRELOAD))
+    elif scheduler is None and (workers is None and cpu_count() > 1 or (
+            isinstance(workers, int) and not isinstance(workers, bool) and workers > 1)):
+        start_forkserver(WORKER_PRELOAD)
+
+
 def _lost_worker(exc):
     return SweepError("a worker process of the pool died (killed, or out of memory); the "
                       "finished runs are kept: rerun with --resume to continue")
+
+
+@contextlib.contextmanager
+def _dask_losses():
+    """A lost scheduler or worker as one SweepError that says ``--resume`` continues."""
+    try:
+        yield
+    except (OSError, TimeoutError) as exc:
+        raise SweepError(f"lost the connection to the Dask scheduler ({type(exc).__name__}); "
+                         f"the finished runs are kept: rerun with --resume to continue") \
+            from None
+    except Exception as exc:
+        if type(exc).__name__ in _DASK_LOST:
+            raise SweepError(f"the Dask cluster lost the tasks ({type(exc).__name__}: the "
+                             f"scheduler or a worker died); the finished runs are kept: rerun "
+                             f"with --resume to continue") from None
+        raise
 
 
 def _local_cluster(LocalCluster, n, processes, dashboard, preload):
@@ -359,19 +386,9 @@ class DaskExecutor:
     def results(self, futures):
         from distributed import as_completed
 
-        try:
+        with _dask_losses():
             for fut in as_completed(futures):
                 yield fut, fut.result()
-        except (OSError, TimeoutError) as exc:
-            raise SweepError(f"lost the connection to the Dask scheduler "
-                             f"({type(exc).__name__}); the finished runs are kept: rerun "
-                             f"with --resume to continue") from None
-        except Exception as exc:
-            if type(exc).__name__ in _DASK_LOST:
-                raise SweepError(f"the Dask cluster lost the tasks ({type(exc).__name__}: "
-                                 f"the scheduler or a worker died); the finished runs are "
-                                 f"kept: rerun with --resume to continue") from None
-            raise
 
     def imap_unordered(self, fn, tasks, window=None):
         """``fn(task)`` of every task as they finish, at most ``window`` in flight (default
@@ -384,26 +401,15 @@ class DaskExecutor:
         if not first:
             return
         ac = as_completed(first)
-        try:
+        with _dask_losses():
             for fut in ac:
                 value = fut.result()
                 task = next(it, _END)
                 if task is not _END:
                     ac.add(self.submit(fn, task))
                 yield value
-        except (OSError, TimeoutError) as exc:
-            raise SweepError(f"lost the connection to the Dask scheduler "
-                             f"({type(exc).__name__}); the finished runs are kept: rerun "
-                             f"with --resume to continue") from None
-        except Exception as exc:
-            if type(exc).__name__ in _DASK_LOST:
-                raise SweepError(f"the Dask cluster lost the tasks ({type(exc).__name__}: "
-                                 f"the scheduler or a worker died); the finished runs are "
-                                 f"kept: rerun with --resume to continue") from None
-            raise
 
     def close(self, cancel=False):
-        import contextlib
         import logging
 
         if self._client is not None:

@@ -150,7 +150,7 @@ class SingleRun:
 def identical(paths):
     from ringsim.sweep.sweepfile import sweep_table
 
-    ref = sweep_table(paths[0]).drop(columns=[], errors="ignore")
+    ref = sweep_table(paths[0])
     return all(sweep_table(p).equals(ref) for p in paths[1:])
 
 

@@ -66,12 +66,10 @@ def register(sub):
 
 
 def run(args):
-    from ..parallel import CONNECT_TIMEOUT, WORKER_PRELOAD, cpu_count, start_forkserver
+    from ..parallel import CONNECT_TIMEOUT, start_workers_early
 
-    if args.dask_local:  # the LocalCluster's workers fork from it
-        start_forkserver(("distributed", *WORKER_PRELOAD))
-    elif not args.scheduler and (args.workers or cpu_count()) > 1:
-        start_forkserver(WORKER_PRELOAD)  # the pool's imports overlap the driver's from here
+    # before the driver's own imports: the workers' imports overlap them
+    start_workers_early(args.workers, args.scheduler, args.dask_local)
     from ..sweep import format_summary, load_sweep, run_sweep
 
     sweep = load_sweep(args.sweep)

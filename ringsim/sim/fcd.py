@@ -58,7 +58,7 @@ import numpy as np
 
 from .. import validate
 from ..errors import ParameterError, ResultFileError
-from ..io.atomic import atomic_path
+from ..io.atomic import as_path, atomic_path
 from ..io.hdf5 import open_checked
 from .runfile import FORMAT, run_info
 
@@ -340,10 +340,8 @@ def export_fcd(run_path, out_path, force=False, precision=DEFAULT_PRECISION):
         A bad ``precision``.
     """
     precision = validate.integer("precision", precision, minimum=0, maximum=17)
-    for name, value in (("run_path", run_path), ("out_path", out_path)):
-        if not isinstance(value, (str, os.PathLike)):
-            raise ParameterError(f"{name} must be a string or Path, got "
-                                 f"{validate.type_name(value)}")
+    run_path = as_path(run_path, "run_path", ParameterError)
+    out_path = as_path(out_path, "out_path", ParameterError)
     rows = _RunRows(run_path)
     try:
         if Path(out_path).exists() and os.path.samefile(run_path, out_path):

@@ -38,14 +38,14 @@ from pathlib import Path
 
 from ..errors import ParameterError, ResultFileError, RingsimError, SweepError
 from ..io.atomic import check_output, remove_stale_parts
-from ..parallel import CONNECT_TIMEOUT, cpu_count, make_executor, start_forkserver
+from ..parallel import CONNECT_TIMEOUT, WORKER_PRELOAD, make_executor, start_workers_early
 from ..progress import progress_bar
 from .definition import Sweep
 from .parsing import load_sweep
 from .journal import WorkDir
 from .records import failed_record
 from .summary import summarise
-from .tasks import PRELOAD, Chunk, plan_designs, run_chunk, warm_up
+from .tasks import Chunk, plan_designs, run_chunk, warm_up
 
 __all__ = ["run_sweep", "SweepOutcome"]
 
@@ -230,7 +230,8 @@ def _run_pending(sweep, work, pending, records, options, reused):
     try:
         if own:  # a local pool starts in the background while the driver designs
             ex = make_executor(options["workers"], options["scheduler"],
-                               options["dask_local"], initializer=warm_up, preload=PRELOAD,
+                               options["dask_local"], initializer=warm_up,
+                               preload=WORKER_PRELOAD,
                                timeout=options["timeout"], dashboard=options["dashboard"])
         # The summary's statistics import scipy.stats (~0.3 s): meanwhile, not after the runs.
         threading.Thread(target=importlib.import_module, args=("scipy.stats",),
@@ -248,15 +249,6 @@ def _run_pending(sweep, work, pending, records, options, reused):
         bar.close()
         if own and ex is not None:
             ex.close(cancel=True)
-
-
-def _local_pool(workers, scheduler, dask_local, executor):
-    """Whether these options run on a local process pool."""
-    if executor is not None or scheduler is not None or dask_local:
-        return False
-    if workers is None:
-        return cpu_count() > 1
-    return isinstance(workers, int) and not isinstance(workers, bool) and workers > 1
 
 
 def run_sweep(sweep, output, workers=None, scheduler=None, dask_local=False, resume=False,
@@ -301,10 +293,8 @@ def run_sweep(sweep, output, workers=None, scheduler=None, dask_local=False, res
     SweepOutcome
     """
     start = time.perf_counter()
-    if _local_pool(workers, scheduler, dask_local, executor):
-        start_forkserver(PRELOAD)  # its imports overlap the loading, validation and designs
-    elif dask_local and executor is None and scheduler is None:
-        start_forkserver(("distributed", *PRELOAD))  # the LocalCluster forks from it
+    if executor is None:  # the workers' imports overlap the loading, validation and designs
+        start_workers_early(workers, scheduler, dask_local)
     if not isinstance(sweep, Sweep):
         sweep = load_sweep(sweep, progress=progress)
     if resume and force:

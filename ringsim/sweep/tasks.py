@@ -18,16 +18,11 @@ import time
 from dataclasses import dataclass
 
 from ..errors import RingsimError, SweepError
-from ..parallel import WORKER_PRELOAD
 
-__all__ = ["Chunk", "run_chunk", "plan_designs", "warm_up", "PRELOAD", "DESIGN_DOMAINS"]
+__all__ = ["Chunk", "run_chunk", "plan_designs", "warm_up", "DESIGN_DOMAINS"]
 
 #: Sections whose keys can change a design (n, AV ids, drivers, v*, γ).
 DESIGN_DOMAINS = frozenset({"ring", "hdv", "av", "limits"})
-
-#: Modules a local pool's forkserver imports before forking workers (see
-#: :data:`ringsim.parallel.WORKER_PRELOAD`).
-PRELOAD = WORKER_PRELOAD
 
 
 @dataclass(frozen=True, eq=False)
