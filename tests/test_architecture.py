@@ -172,9 +172,9 @@ def test_nothing_below_the_cli_prints_or_exits():
                 called = f.id if isinstance(f, ast.Name) else (
                     f"{getattr(f.value, 'id', '?')}.{f.attr}" if isinstance(f, ast.Attribute)
                     else "")
-                # os._exit: a pool worker ends itself when its driver dies (parallel.py)
+                # os._exit: a pool worker ends itself when its driver dies (parallel/local.py)
                 if called in ("print", "exit", "sys.exit", "quit") or (
-                        called == "os._exit" and name != "ringsim.parallel"):
+                        called == "os._exit" and name != "ringsim.parallel.local"):
                     bad.append(f"{path.relative_to(REPO)}:{node.lineno} calls {called}")
     assert not bad, "\n".join(bad)
 

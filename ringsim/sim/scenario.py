@@ -32,7 +32,7 @@ from .sections import (CONTROLLERS, FORMATIONS, SCHEMES, SEARCHED, SECTION_CLASS
                        HdvConfig, InitialConfig, IntegratorConfig, LimitsConfig, MetricsConfig,
                        NoiseConfig, PerturbationConfig, RingConfig, check_keys)
 
-__all__ = ["Scenario", "scenario_from_dict", "scenario_to_dict", "SECTIONS", "TOP_KEYS",
+__all__ = ["Scenario", "scenario_from_dict", "scenario_to_dict", "scenario_sections", "SECTIONS", "TOP_KEYS",
            "RingConfig", "HdvConfig", "AvConfig", "LimitsConfig",
            "PerturbationConfig", "IntegratorConfig", "MetricsConfig", "NoiseConfig",
            "InitialConfig", "CONTROLLERS",
@@ -355,12 +355,17 @@ def _table(key, value):
     return value
 
 
-def scenario_from_dict(d):
+def scenario_from_dict(d, sections=None):
     """Validate a scenario document (as parsed from TOML) and build a :class:`Scenario`.
 
     Parameters
     ----------
     d : dict
+    sections : dict, optional
+        Sections already built from tables equal to those of ``d`` (:func:`scenario_sections`
+        of a scenario whose document they come from), used as they are instead of building
+        and validating those tables again: a sweep point rebuilds only the tables its
+        overrides touch.
 
     Returns
     -------
@@ -370,12 +375,17 @@ def scenario_from_dict(d):
     check_depth(d, "")
     check_keys("", d, TOP_KEYS)
     kw = {}
+    sections = sections or {}
     for name, cls in _TABLES:
-        if name in d:
+        if name in sections:
+            kw[name] = sections[name]
+        elif name in d:
             table = _table(name, d[name])
             check_keys(name, table, _field_names(cls))
             kw[name] = cls(**table)
-    if "hdv" in d:
+    if "hdv" in sections:
+        kw["hdv"] = sections["hdv"]
+    elif "hdv" in d:
         table = dict(_table("hdv", d["hdv"]))
         model = table.pop("model", "ovm")
         if not isinstance(model, str) or model not in ("ovm", "idm"):
@@ -390,7 +400,9 @@ def scenario_from_dict(d):
             spread = tuple(_table("hdv.spread", spread).items())
         kw["hdv"] = HdvConfig(model=model, params=tuple(table.items()), spread=spread,
                               seed=seed, length=length)
-    if "perturbation" in d:
+    if "perturbation" in sections:
+        kw["perturbations"] = sections["perturbation"]
+    elif "perturbation" in d:
         perts = d["perturbation"]
         if isinstance(perts, dict):
             perts = [perts]
@@ -407,6 +419,23 @@ def scenario_from_dict(d):
     if "description" in d:
         kw["description"] = d["description"]
     return Scenario(**kw)
+
+
+def scenario_sections(s):
+    """The built sections of ``s`` by table name (``perturbation``: the tuple of every
+    perturbation), for :func:`scenario_from_dict`'s ``sections``.
+
+    Parameters
+    ----------
+    s : Scenario
+
+    Returns
+    -------
+    dict
+    """
+    out = {name: getattr(s, name) for name, _ in _TABLES}
+    out.update(hdv=s.hdv, perturbation=s.perturbations)
+    return out
 
 
 def scenario_to_dict(s):

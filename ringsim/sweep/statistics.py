@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-__all__ = ["describe", "paired", "spearman", "CONFIDENCE"]
+__all__ = ["describe", "paired", "paired_many", "spearman", "CONFIDENCE"]
 
 #: Two-sided confidence level of every interval.
 CONFIDENCE = 0.95
@@ -63,20 +63,60 @@ def paired(a, b):
         differences (scipy.stats.wilcoxon; 1.0 when every difference is zero, None with
         fewer than two pairs).
     """
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    ok = np.isfinite(a) & np.isfinite(b)
-    d = a[ok] - b[ok]
-    out = {"n": int(d.size), "excluded": int((~ok).sum()), "wins_a": int((d < 0).sum()),
-           "wins_b": int((d > 0).sum()), "ties": int((d == 0).sum())}
-    desc = describe(d)
-    out.update(mean_difference=desc["mean"], ci95=desc["ci95"], wilcoxon_p=None)
-    if d.size >= 2:
-        if not np.any(d != 0):
-            out["wilcoxon_p"] = 1.0
-        else:
-            from scipy.stats import wilcoxon
+    return paired_many([(a, b)])[0]
 
-            out["wilcoxon_p"] = float(wilcoxon(d).pvalue)
+
+def paired_many(pairs):
+    """:func:`paired` of every ``(a, b)`` of ``pairs``, as a list.
+
+    The Wilcoxon tests of samples alike for scipy (the same size, all with or all without
+    tied magnitudes, none with a zero difference) run as one vectorised
+    ``scipy.stats.wilcoxon`` call: the p-values are those of one call per sample, bit for bit,
+    at a fraction of the cost (a sweep's summary tests six metrics in every cell).
+    """
+    out, tests = [], []
+    for a, b in pairs:
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        ok = np.isfinite(a) & np.isfinite(b)
+        d = a[ok] - b[ok]
+        entry = {"n": int(d.size), "excluded": int((~ok).sum()), "wins_a": int((d < 0).sum()),
+                 "wins_b": int((d > 0).sum()), "ties": int((d == 0).sum())}
+        desc = describe(d)
+        entry.update(mean_difference=desc["mean"], ci95=desc["ci95"], wilcoxon_p=None)
+        if d.size >= 2:
+            if entry["ties"] == d.size:
+                entry["wilcoxon_p"] = 1.0
+            else:
+                tests.append((len(out), d))
+        out.append(entry)
+    for i, p in _wilcoxon_p(tests):
+        out[i]["wilcoxon_p"] = p
+    return out
+
+
+def _wilcoxon_p(tests):
+    """``(i, p)`` for every ``(i, d)`` of ``tests``: the two-sided p-value of
+    ``scipy.stats.wilcoxon(d)``.
+
+    scipy picks its method from the whole array (exact without ties or zeros, else a
+    permutation test up to 13 values, else the normal approximation), so only samples that
+    would each get the same method share a call; a sample with a zero difference (dropped
+    per sample) or a permutation test is tested alone.
+    """
+    if not tests:
+        return []
+    from scipy.stats import wilcoxon
+
+    out, batches = [], {}
+    for i, d in tests:
+        tied = np.unique(np.abs(d)).size < d.size
+        if np.any(d == 0) or (tied and d.size <= 13):
+            out.append((i, float(wilcoxon(d).pvalue)))
+        else:
+            batches.setdefault((d.size, tied), []).append((i, d))
+    for batch in batches.values():
+        p = np.atleast_1d(wilcoxon(np.stack([d for _, d in batch]), axis=-1).pvalue)
+        out.extend((i, float(q)) for (i, _), q in zip(batch, p))
     return out
 
 

@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from .statistics import describe, paired
+from .statistics import describe, paired_many
 
 __all__ = ["summarise", "format_summary", "group_axis", "GROUP_AXES", "STAT_METRICS",
            "metric_value"]
@@ -75,17 +75,21 @@ def _statistics(records, labels, order):
                 for m in STAT_METRICS} for g in order}
 
 
-def _paired(cells, order):
-    """Paired comparisons of every pair of groups over ``cells`` ({cell: {group: record}})."""
-    out = []
-    for a, b in itertools.combinations(order, 2):
-        both = [runs for runs in cells.values() if a in runs and b in runs]
-        entry = {"a": a, "b": b}
-        for m in STAT_METRICS:
-            entry[m] = paired([metric_value(runs[a], m) for runs in both],
-                              [metric_value(runs[b], m) for runs in both])
-        out.append(entry)
-    return out
+def _paired(cells_list, order):
+    """Paired comparisons of every pair of groups, for each ``cells`` ({cell: {group: record}})
+    of ``cells_list``; the tests of all run in one :func:`~.statistics.paired_many`."""
+    layout, samples = [], []
+    for cells in cells_list:
+        entries = []
+        for a, b in itertools.combinations(order, 2):
+            both = [runs for runs in cells.values() if a in runs and b in runs]
+            entries.append(({"a": a, "b": b}, len(samples)))
+            samples.extend(([metric_value(runs[a], m) for runs in both],
+                            [metric_value(runs[b], m) for runs in both]) for m in STAT_METRICS)
+        layout.append(entries)
+    results = paired_many(samples)
+    return [[{**head, **dict(zip(STAT_METRICS, results[k:k + len(STAT_METRICS)]))}
+             for head, k in entries] for entries in layout]
 
 
 def _replicate_cells(sweep, records, labels, order, group_index):
@@ -103,12 +107,12 @@ def _replicate_cells(sweep, records, labels, order, group_index):
         entry[1].append((r, lab))
         entry[2].setdefault(rkey, {})[lab] = r
     cells = []
-    for x, pairs, replicate_cells in by_x.values():
+    comparisons = _paired([replicate_cells for _, _, replicate_cells in by_x.values()], order)
+    for (x, pairs, _), compared in zip(by_x.values(), comparisons):
         recs = [r for r, _ in pairs]
         labs = [lab for _, lab in pairs]
         cells.append({"x": {sweep.axis_keys[i]: v for i, v in zip(x_axes, x)},
-                      "groups": _statistics(recs, labs, order),
-                      "paired": _paired(replicate_cells, order)})
+                      "groups": _statistics(recs, labs, order), "paired": compared})
     return [sweep.axis_keys[i] for i in x_axes], cells
 
 
@@ -174,7 +178,7 @@ def summarise(sweep, records):
         coords = sweep.coords(r["index"])
         cell = tuple(repr(coords[i][1]) for i in others)
         cells.setdefault(cell, {})[lab] = r
-    out["paired"] = _paired(cells, order)
+    out["paired"] = _paired([cells], order)[0]
     if sweep.replicates:
         out["x_axes"], out["cells"] = _replicate_cells(sweep, records, labels, order, j)
     for runs in cells.values():

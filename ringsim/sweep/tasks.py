@@ -54,13 +54,23 @@ class Chunk:
     formations: dict = None
 
 
-def _scenario(chunk, overrides):
+def _scenario(chunk, overrides, base):
+    """The scenario of a point: the base document with its overrides, rebuilding only the
+    tables they touch (the others are ``base``'s, built once per chunk)."""
     from ..config.overrides import apply_overrides
-    from ..sim.scenariofile import scenario_from_dict
+    from ..sim.scenario import scenario_from_dict
     from .definition import _resolve_gains
 
+    touched = {key.split(".", 1)[0] for key, _ in overrides}
+    reuse = {name: section for name, section in base.items() if name not in touched}
     return scenario_from_dict(_resolve_gains(apply_overrides(chunk.base_doc, list(overrides)),
-                                             chunk.base_dir))
+                                             chunk.base_dir), sections=reuse)
+
+
+def _base_sections(chunk):
+    from ..sim.scenario import scenario_from_dict, scenario_sections
+
+    return scenario_sections(scenario_from_dict(chunk.base_doc))
 
 
 def run_chunk(chunk):
@@ -76,12 +86,13 @@ def run_chunk(chunk):
     from .records import failed_record, run_record
 
     formation_cache.update(chunk.formations or {})
+    base = _base_sections(chunk)
     out = []
     for index, rid, overrides, key in chunk.points:
         t0 = time.perf_counter()
         scenario = None
         try:
-            scenario = _scenario(chunk, overrides)
+            scenario = _scenario(chunk, overrides, base)
             run = simulate(scenario, gains=None if key is None else chunk.gains[key])
         except RingsimError as exc:
             out.append((failed_record(index, rid, exc, scenario,

@@ -1,0 +1,182 @@
+"""Dask execution (extra ``dask``): :class:`DaskExecutor` on an existing scheduler or on a
+:class:`~distributed.LocalCluster` it starts, whose workers fork from the local forkserver and
+keep no diagnostics without a dashboard (see :mod:`ringsim.parallel`)."""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import multiprocessing
+import re
+
+from .. import validate
+from ..errors import OptionalDependencyError, SweepError
+from .local import _END, cpu_count, start_forkserver
+
+__all__ = ["DaskExecutor", "CONNECT_TIMEOUT"]
+
+#: Seconds to wait for a Dask scheduler before giving up (``--connect-timeout``).
+CONNECT_TIMEOUT = 5.0
+
+# Exceptions by which distributed reports lost tasks, a dead worker or scheduler.
+_DASK_LOST = ("CancelledError", "FutureCancelledError", "KilledWorker", "CommClosedError")
+_ADDRESS = re.compile(r"^(tcp|tls)://[^\s/:]+(:\d{1,5})?/?$")
+
+
+@contextlib.contextmanager
+def _dask_losses():
+    """A lost scheduler or worker as one SweepError that says ``--resume`` continues."""
+    try:
+        yield
+    except (OSError, TimeoutError) as exc:
+        raise SweepError(f"lost the connection to the Dask scheduler ({type(exc).__name__}); "
+                         f"the finished runs are kept: rerun with --resume to continue") \
+            from None
+    except Exception as exc:
+        if type(exc).__name__ in _DASK_LOST:
+            raise SweepError(f"the Dask cluster lost the tasks ({type(exc).__name__}: the "
+                             f"scheduler or a worker died); the finished runs are kept: rerun "
+                             f"with --resume to continue") from None
+        raise
+
+
+def _local_cluster(LocalCluster, n, processes, dashboard, preload):
+    import logging
+
+    import dask
+
+    # Without a dashboard nobody reads Dask's diagnostics, and by default they cost: workers
+    # sample their stacks every 10 ms (several per cent of the runs on a busy core), and the
+    # scheduler, which lives in this process, keeps ~12 kB of logs per task (transitions,
+    # task stream, computations): 24 MB per 2000 tasks, growing with the sweep.
+    options = {} if dashboard else {
+        "distributed.worker.profile.enabled": False,
+        "distributed.admin.low-level-log-length": 10,
+        "distributed.admin.log-length": 100,
+        "distributed.scheduler.dashboard.tasks.task-stream-length": 10,
+        "distributed.diagnostics.computations.max-history": 1}
+    if processes and "forkserver" in multiprocessing.get_all_start_methods():
+        start_forkserver(("distributed", *preload))
+        options["distributed.worker.multiprocessing-method"] = "forkserver"
+    with dask.config.set(options):
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=processes,
+                            dashboard_address=":0",  # a free port: never clashes
+                            scheduler_kwargs={"dashboard": bool(dashboard)},
+                            silence_logs=logging.ERROR)
+
+
+class DaskExecutor:
+    """A Dask distributed cluster: an existing scheduler or a new :class:`LocalCluster`.
+
+    Parameters
+    ----------
+    address : str, optional
+        Scheduler address (``tcp://host:8786``); None starts a LocalCluster.
+    workers : int, optional
+        Workers of the LocalCluster (default: every core).
+    processes : bool
+        LocalCluster workers as processes (default) or threads of this process.
+    initializer : callable, optional
+        Run once on every worker (``Client.run``).
+    timeout : float
+        Seconds to wait for the scheduler [s].
+    dashboard : bool
+        Serve the Dask dashboard of a LocalCluster (on a free port).
+    preload : sequence of str
+        Modules a LocalCluster's worker processes start with: they are forked from this
+        process's forkserver (:func:`start_forkserver`), which imports ``distributed`` and
+        these first, instead of each starting a fresh interpreter that imports everything.
+    """
+
+    name = "dask"
+
+    def __init__(self, address=None, workers=None, processes=True, initializer=None,
+                 timeout=CONNECT_TIMEOUT, dashboard=False, preload=()):
+        try:
+            import logging
+
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise OptionalDependencyError("--scheduler and --dask-local need Dask: pip install "
+                                          "'ringsim[dask]' (dask[distributed])") from None
+        timeout = validate.number("connect timeout", timeout, "s", "positive")
+        if address is not None and (not isinstance(address, str) or not _ADDRESS.match(address)):
+            raise SweepError(f"--scheduler {str(address)[:60]!r} is not a Dask scheduler "
+                             f"address; write tcp://HOST:PORT or tls://HOST:PORT (e.g. "
+                             f"tcp://10.0.0.5:8786)")
+        self._cluster = self._client = None
+        self.address = address
+        # distributed logs lost connections at ERROR level on stderr; the executor reports
+        # them as one SweepError instead
+        self._loggers = {name: logging.getLogger(name).level
+                         for name in ("distributed", "distributed.client", "tornado")}
+        for name in self._loggers:
+            logging.getLogger(name).setLevel(logging.CRITICAL)
+        try:
+            if address is None:
+                n = validate.positive_int("workers", workers if workers is not None
+                                          else cpu_count())
+                self._cluster = _local_cluster(LocalCluster, n, processes, dashboard, preload)
+                self._client = Client(self._cluster, timeout=timeout)
+            else:
+                self._client = Client(address, timeout=timeout)
+        except Exception as exc:  # noqa: BLE001 - distributed raises many kinds here
+            self.close()
+            where = address or "the LocalCluster"
+            raise SweepError(f"cannot connect to the Dask scheduler at {where} within "
+                             f"{timeout:g} s ({type(exc).__name__})") from None
+        self.dashboard_link = self._cluster.dashboard_link if dashboard and self._cluster \
+            else None
+        self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
+        self.processes = processes
+        if initializer is not None:
+            self._client.run(initializer)
+
+    def submit(self, fn, *args):
+        # pure=False: a task is work to run, never a cached value to deduplicate.
+        return self._client.submit(fn, *args, pure=False)
+
+    def results(self, futures):
+        from distributed import as_completed
+
+        with _dask_losses():
+            for fut in as_completed(futures):
+                yield fut, fut.result()
+
+    def imap_unordered(self, fn, tasks, window=None):
+        """``fn(task)`` of every task as they finish, at most ``window`` in flight (default
+        four per worker): chunked submission with flat memory on the scheduler."""
+        from distributed import as_completed
+
+        window = window or 4 * self.workers
+        it = iter(tasks)
+        first = [self.submit(fn, t) for t in itertools.islice(it, window)]
+        if not first:
+            return
+        ac = as_completed(first)
+        with _dask_losses():
+            for fut in ac:
+                value = fut.result()
+                task = next(it, _END)
+                if task is not _END:
+                    ac.add(self.submit(fn, task))
+                yield value
+
+    def close(self, cancel=False):
+        import logging
+
+        if self._client is not None:
+            with contextlib.suppress(Exception):
+                self._client.close()
+        if self._cluster is not None:
+            with contextlib.suppress(Exception):
+                self._cluster.close()
+        self._client = self._cluster = None
+        for name, level in getattr(self, "_loggers", {}).items():
+            logging.getLogger(name).setLevel(level)
+
+    def describe(self):
+        if self.address:
+            return f"dask scheduler {self.address}, {self.workers} workers"
+        kind = "processes" if self.processes else "threads"
+        return f"dask LocalCluster, {self.workers} workers ({kind})"

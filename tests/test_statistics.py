@@ -1,0 +1,120 @@
+"""The statistics of the sweep summaries (spec §8a) against scipy, one sample at a time."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import ringsim as rs
+from ringsim.sweep.statistics import describe, paired, paired_many
+
+
+def _samples():
+    """Pairs (a, b) covering every branch scipy's Wilcoxon test takes."""
+    rng = np.random.default_rng(7)
+    out = []
+    for n in (2, 3, 9, 13, 14, 25, 60):
+        a = rng.normal(size=n)
+        out.append((a, a + rng.normal(size=n)))                      # exact, no ties
+        out.append((np.round(a, 1), np.round(a, 1) + np.round(rng.normal(size=n), 1) + 0.05))
+        tied = np.repeat(rng.normal(size=(n + 1) // 2), 2)[:n]      # tied magnitudes
+        out.append((tied, np.zeros(n)))
+        with_zero = a.copy()
+        with_zero[0] = 0.0                                         # a zero difference
+        out.append((with_zero, np.zeros(n)))
+    b = rng.normal(size=20)
+    a = b + rng.normal(size=20)
+    a[[2, 5]] = np.nan                                             # excluded pairs
+    b[7] = np.inf
+    out += [(a, b), ([1.0], [2.0]), ([3.0, 3.0], [3.0, 3.0]), ([], [])]
+    return out
+
+
+def test_paired_many_is_paired_one_by_one_bit_for_bit():
+    samples = _samples()
+    assert paired_many(samples) == [paired(a, b) for a, b in samples]
+
+
+@pytest.mark.parametrize("k", range(len(_samples())))
+def test_paired_is_scipy_per_sample(k):
+    a, b = (np.asarray(x, dtype=float) for x in _samples()[k])
+    got = paired(a, b)
+    ok = np.isfinite(a) & np.isfinite(b)
+    d = a[ok] - b[ok]
+    assert got["n"] == d.size and got["excluded"] == (~ok).sum()
+    assert (got["wins_a"], got["wins_b"], got["ties"]) == ((d < 0).sum(), (d > 0).sum(),
+                                                          (d == 0).sum())
+    if d.size < 2:
+        assert got["wilcoxon_p"] is None
+    elif not np.any(d):
+        assert got["wilcoxon_p"] == 1.0
+    else:
+        assert got["wilcoxon_p"] == float(stats.wilcoxon(d).pvalue)
+    if d.size >= 2 and np.ptp(d) > 0:
+        lo, hi = stats.t.interval(0.95, d.size - 1, loc=d.mean(), scale=stats.sem(d))
+        assert got["ci95"] == pytest.approx([lo, hi], rel=1e-12, abs=1e-15)
+
+
+def test_describe_is_the_t_interval_of_the_finite_values():
+    x = np.array([1.0, 2.5, np.nan, 4.0, -1.0, np.inf])
+    got = describe(x)
+    f = x[np.isfinite(x)]
+    lo, hi = stats.t.interval(0.95, f.size - 1, loc=f.mean(), scale=stats.sem(f))
+    assert got["n"] == 4 and got["mean"] == f.mean() and got["median"] == np.median(f)
+    assert got["ci95"] == pytest.approx([lo, hi], rel=1e-13)
+    assert describe([math.nan])["mean"] is None and describe([2.0])["ci95"] is None
+
+
+_BASE = """
+[ring]
+vehicles = 10
+[av]
+formation = "uniform"
+count = 2
+[[perturbation]]
+vehicle = 1
+start = 2.0
+duration = 1.0
+accel = -3.0
+[integrator]
+horizon = 40.0
+"""
+
+_SWEEP = """
+base = "base.toml"
+replicates = ["hdv.seed"]
+[axes]
+formation = ["uniform", "platoon"]
+"perturbation.1.vehicle" = [1, 4]
+"hdv.seed" = [0, 1, 2]
+[variants.formation.uniform]
+"av.formation" = "uniform"
+[variants.formation.platoon]
+"av.formation" = "platoon"
+"""
+
+
+def test_summary_cells_are_the_paired_tests_of_their_replicates(tmp_path):
+    """Every cell's comparison is paired() over that cell's replicates, in replicate order,
+    however the tests of all cells are batched."""
+    from ringsim.sweep.summary import STAT_METRICS, metric_value
+
+    (tmp_path / "base.toml").write_text(_BASE)
+    sweep = rs.sweep_from_text(_SWEEP, base_dir=tmp_path)
+    out = rs.run_sweep(sweep, tmp_path / "s.h5", workers=1, progress=False)
+    data = rs.read_sweep(tmp_path / "s.h5")
+    records = [{"index": i, **{k: v[i].item() if hasattr(v[i], "item") else v[i]
+                               for k, v in data.columns.items()}} for i in range(data.n_runs)]
+    cells = out.summary["cells"]
+    assert [c["x"]["perturbation.1.vehicle"] for c in cells] == [1, 4]
+    for cell in cells:
+        vehicle = cell["x"]["perturbation.1.vehicle"]
+        runs = {g: [r for r in records if sweep.coords(r["index"])[1][1] == vehicle
+                    and sweep.coords(r["index"])[0][1] == g] for g in ("uniform", "platoon")}
+        (entry,) = cell["paired"]
+        assert (entry["a"], entry["b"]) == ("uniform", "platoon")
+        for m in STAT_METRICS:
+            ref = paired([metric_value(r, m) for r in runs["uniform"]],
+                         [metric_value(r, m) for r in runs["platoon"]])
+            assert entry[m] == ref, m
