@@ -433,17 +433,16 @@ def simulate_kernel(state, veh, ctrl, lim, pert, noise, integ, weights, out):
     cost_window = 0.0
     log_row = 0
     log_count = 0
+    # Rows of step k and of step k - delay in the ring buffer, advanced without a modulo (an
+    # integer division per step); while k < delay the delayed row is step 0's, which is not
+    # overwritten before step delay + 1.
+    row = 0
+    row_d = 0
     for k in range(n_steps + 1):
         integrate = k < n_steps
-        row = k % n_buf
         sum_s2, sum_v2, sum_v = _error_state(s, v, veh, xbuf[row])
         if feedback:
-            # Row of step k - delay; while k < delay that is step 0, whose row is not
-            # overwritten before step delay + 1.
-            kd = k - delay
-            if kd < 0:
-                kd = 0
-            _feedback(xbuf[kd % n_buf], kt, kx, u)
+            _feedback(xbuf[row_d], kt, kx, u)
         else:
             _local(xbuf[row], ctrl, veh.av_index, u)
         if lim.saturate_commands:
@@ -466,6 +465,9 @@ def simulate_kernel(state, veh, ctrl, lim, pert, noise, integ, weights, out):
 
         if not integrate:
             break
+        row = row + 1 if row + 1 < n_buf else 0
+        if k >= delay:
+            row_d = row_d + 1 if row_d + 1 < n_buf else 0
         step_cost = _step_cost(sum_s2, sum_v2, own, veh.av_index, dt, weights)
         cost += step_cost
         if k >= weights.burn_in:
