@@ -1,5 +1,6 @@
 """The statistics of the sweep summaries (spec §8a) against scipy, one sample at a time."""
 
+import json
 import math
 
 import numpy as np
@@ -118,3 +119,33 @@ def test_summary_cells_are_the_paired_tests_of_their_replicates(tmp_path):
             ref = paired([metric_value(r, m) for r in runs["uniform"]],
                          [metric_value(r, m) for r in runs["platoon"]])
             assert entry[m] == ref, m
+
+
+def test_the_driver_holds_records_as_columns_of_a_few_hundred_bytes_a_run(tmp_path):
+    """A RecordTable keeps a run in ~170 B (a dict per run took ~2.4 kB, so the driver of a
+    10⁶-run sweep grew by 2.4 GB), and gives back the records it was given."""
+    from ringsim.sweep.records import RecordTable
+
+    (tmp_path / "base.toml").write_text(_BASE)
+    big = rs.sweep_from_text(_SWEEP.replace('"hdv.seed" = [0, 1, 2]',
+                                            '"hdv.seed" = "0..2499"'), base_dir=tmp_path)
+    table = RecordTable(big)
+    arrays = [table.column(n) for n in table._numbers] + [table.column(n) for n in table._text]
+    per_run = (sum(a.nbytes for a in arrays) + table.filled.nbytes) / big.size
+    assert big.size == 10**4 and per_run < 200
+
+    sweep = rs.sweep_from_text(_SWEEP, base_dir=tmp_path)
+    out = rs.run_sweep(sweep, tmp_path / "s.h5", workers=1, progress=False)
+    data = rs.read_sweep(tmp_path / "s.h5")
+    from ringsim.sweep.records import METRICS, TEXT_FIELDS
+
+    kinds = {"float": float, "bool": bool, "int": int}
+    records = [{"index": i, "run_id": sweep.run_id_of(i), "sim_time": 0.5 + i,
+                **{name: str(data.columns[name][i]) for name, _ in TEXT_FIELDS},
+                **{name: kinds[kind](data.columns[name][i]) for name, _, kind, _ in METRICS}}
+               for i in range(sweep.size)]
+    table = RecordTable.from_records(sweep, records)
+    assert table.complete
+    assert [json.dumps(table.record(i), sort_keys=True) for i in range(sweep.size)] == \
+        [json.dumps(r, sort_keys=True) for r in records]
+    assert rs.sweep.summarise(sweep, table) == out.summary == rs.sweep.summarise(sweep, records)

@@ -56,9 +56,17 @@ FORMATIONS = """
 "av.start" = 17
 """
 
-# The child: run one sweep, report wall time and its own peak memory as one JSON line.
+# The child: run one sweep, report wall time and its own peak memory as one JSON line.  The
+# peak is VmHWM, the high-water mark of this process's own memory: ru_maxrss is not, on Linux
+# it keeps the resident size of the benchmark process the child was forked from before exec.
 CHILD = r"""
 import json, resource, sys, time
+def peak():
+    try:
+        with open("/proc/self/status") as f:
+            return next(int(l.split()[1]) * 1024 for l in f if l.startswith("VmHWM:"))
+    except (OSError, StopIteration):
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 t0 = time.perf_counter()
 from ringsim.sweep import run_sweep
 sweep, out, workers, dask = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4] == "1"
@@ -67,7 +75,7 @@ r = run_sweep(sweep, out, workers=workers, dask_local=dask, progress=False)
 t2 = time.perf_counter()
 print(json.dumps({"wall": t2 - t1, "imports": t1 - t0, "sim_time": r.sim_time,
                   "runs": r.n_runs, "executor": r.executor,
-                  "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
+                  "rss": peak()}))
 """
 
 
@@ -217,9 +225,11 @@ def main(argv=None):
               f"{100 * span['cli'][1]:.1f}]; run_sweep {100 * med['pool']:.1f} % "
               f"[{100 * span['pool'][0]:.1f}–{100 * span['pool'][1]:.1f}]   (target ≥ "
               f"{100 * EFFICIENCY_TARGET:.0f} %, start-up included)")
-        print(f"   workers busy simulating (Σ simulate / (W × wall), measured during the "
-              f"sweep, so independent of the machine's drift): {100 * med['busy']:.1f} % "
-              f"[{100 * span['busy'][0]:.1f}–{100 * span['busy'][1]:.1f}]")
+        print(f"   the same ideal measured in the sweep itself (Σ simulate() in the workers / "
+              f"(W × wall); the start-up, each point's scenario build, the transfers and the "
+              f"tail count as losses; free of the drift between measurements): "
+              f"{100 * med['busy']:.1f} % [{100 * span['busy'][0]:.1f}–"
+              f"{100 * span['busy'][1]:.1f}]")
         ok &= med["pool"] >= EFFICIENCY_TARGET
         if not opts.no_dask:
             print(f"4. Dask LocalCluster of {w} against the pool on the same 2000 runs: "

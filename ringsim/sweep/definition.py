@@ -342,6 +342,11 @@ class Sweep:
         return math.prod(len(a.values) for a in self.axes)
 
     @property
+    def shape(self):
+        """Values per axis, in axis order (the points are their row-major product)."""
+        return self._shape
+
+    @property
     def axis_keys(self):
         """Axis keys in order."""
         return tuple(a.key for a in self.axes)

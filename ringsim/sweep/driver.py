@@ -36,6 +36,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import ParameterError, ResultFileError, RingsimError, SweepError
 from ..io.atomic import check_output, remove_stale_parts
 from ..parallel import CONNECT_TIMEOUT, WORKER_PRELOAD, make_executor, start_workers_early
@@ -43,7 +45,7 @@ from ..progress import progress_bar
 from .definition import Sweep
 from .parsing import load_sweep
 from .journal import WorkDir
-from .records import failed_record
+from .records import RecordTable, failed_record
 from .summary import summarise
 from .tasks import Chunk, plan_designs, run_chunk, warm_up
 
@@ -220,7 +222,7 @@ def _run_pending(sweep, work, pending, records, options, reused):
         nonlocal ran, sim_time
         work.append(recs, trajectories)
         for rec in recs:
-            records[rec["index"]] = rec
+            records.add(rec)
             sim_time += rec.get("sim_time", 0.0)
         ran += len(recs)
         bar.update(len(recs))
@@ -320,16 +322,16 @@ def run_sweep(sweep, output, workers=None, scheduler=None, dask_local=False, res
                "dashboard": dashboard}
     try:
         remove_stale_parts(output)  # a kill during an earlier final write
-        records = work.records(sweep)
+        records = RecordTable(sweep)  # columns: flat memory for any sweep size
+        work.records(sweep, records)
         reused = len(records)
-        pending = [i for i in range(sweep.size) if i not in records]
+        pending = np.flatnonzero(~records.filled).tolist()
         ran, sim_time, designs, description = (
             _run_pending(sweep, work, pending, records, options, reused) if pending
             else (0, 0.0, 0, "none (every run was already in the journal)"))
         work.close()
-        ordered = [records[i] for i in range(sweep.size)]
-        summary = summarise(sweep, ordered)
-        _write(output, sweep, ordered, work, save_trajectories, summary, description, force)
+        summary = summarise(sweep, records)
+        _write(output, sweep, records, work, save_trajectories, summary, description, force)
         work.remove()
     except BaseException:
         if fresh and not work.journal_path.exists() or (fresh and not _has_runs(work)):
@@ -339,10 +341,9 @@ def run_sweep(sweep, output, workers=None, scheduler=None, dask_local=False, res
         raise
     finally:
         work.release()
-    status = [r["status"] for r in ordered]
     return SweepOutcome(path=output, n_runs=sweep.size, ran=ran, reused=reused,
-                        already_complete=False, failed=status.count("failed"),
-                        collided=status.count("collided"), designs=designs,
+                        already_complete=False, failed=records.count("status", "failed"),
+                        collided=records.count("status", "collided"), designs=designs,
                         executor=description, wall_time=time.perf_counter() - start,
                         sim_time=sim_time, summary=summary, skipped_lines=work.skipped)
 
@@ -354,9 +355,9 @@ def _has_runs(work):
         return False
 
 
-def _write(output, sweep, ordered, work, save_trajectories, summary, description, force):
+def _write(output, sweep, records, work, save_trajectories, summary, description, force):
     from .sweepfile import write_sweep
 
-    write_sweep(output, sweep, ordered,
+    write_sweep(output, sweep, records,
                 trajectory=work.trajectory if save_trajectories else None,
                 summary=summary, executor=description, force=force)

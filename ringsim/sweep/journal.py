@@ -151,14 +151,15 @@ class WorkDir:
                              f"move it away and run --resume again")
         return self.journal_path.read_bytes()
 
-    def records(self, sweep):
-        """Finished runs of the journal, by index, checked against ``sweep``.
+    def records(self, sweep, table):
+        """Add the finished runs of the journal, checked against ``sweep``, to ``table``.
 
-        Returns
-        -------
-        dict of int to dict
-            The first complete record of each index.  :attr:`skipped` counts the lines that
-            were not runs of this sweep.
+        Parameters
+        ----------
+        sweep : Sweep
+        table : RecordTable
+            Receives the first complete record of each index.  :attr:`skipped` counts the
+            lines that were not runs of this sweep.
         """
         data = self._journal_bytes()
         end = data.rfind(b"\n") + 1
@@ -166,19 +167,18 @@ class WorkDir:
             with open(self.journal_path, "r+b") as f:
                 f.truncate(end)
         save_traj = bool(self.meta().get("save_trajectories", False))
-        out, self.skipped = {}, 0
+        self.skipped = 0
         for line in data[:end].splitlines():
             rec = self._parse(line, sweep)
             if rec is None:
                 self.skipped += line.strip() != b""
                 continue
-            if save_traj and not self._trajectory_ok(rec["run_id"]):
+            if rec["index"] in table or save_traj and not self._trajectory_ok(rec["run_id"]):
                 continue
-            out.setdefault(rec["index"], rec)
+            table.add(rec)
         if self.traj_path.is_dir():
             for tmp in self.traj_path.glob(".*.tmp*"):  # a trajectory torn by the kill
                 tmp.unlink()
-        return out
 
     @staticmethod
     def _parse(line, sweep):

@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 __all__ = ["METRICS", "TEXT_FIELDS", "empty_metrics", "check_record", "run_record",
-           "failed_record"]
+           "failed_record", "RecordTable"]
 
 #: Metric columns: name, units, kind ("float", "bool", "int") and a description.
 METRICS = (
@@ -104,3 +104,104 @@ def failed_record(index, run_id, error, scenario=None, sim_time=0.0):
     return {"index": index, "run_id": run_id, "status": "failed",
             "error": f"{type(error).__name__}: {error}", "sim_time": sim_time,
             **empty_metrics(), **formation}
+
+
+class RecordTable:
+    """The records of a sweep's runs held as columns, by point index.
+
+    A dict per run costs ~2.4 kB; here a run is ~170 B (the numbers in arrays, the few distinct
+    strings shared, the run id derived from the sweep), so the driver's memory stays flat for
+    any sweep size.  Rows are added as they finish (:meth:`add`); a complete table is what the
+    summary and the sweep file read.
+
+    Parameters
+    ----------
+    sweep : Sweep
+    """
+
+    def __init__(self, sweep):
+        n = sweep.size
+        self.sweep = sweep
+        self._filled = np.zeros(n, dtype=bool)
+        self._count = 0
+        self._numbers = {name: np.full(n, _FILL[kind], dtype=_DTYPES[kind])
+                         for name, _, kind, _ in METRICS}
+        self._numbers["sim_time"] = np.full(n, math.nan)
+        self._text = {name: np.full(n, "", dtype=object) for name, _ in TEXT_FIELDS}
+        self._shared = {}
+
+    @classmethod
+    def from_records(cls, sweep, records):
+        """A table of one record per point, by index (a field a record lacks reads as in
+        :func:`empty_metrics`, ``settling_applicable`` as true, a text as "").
+
+        Raises :class:`~ringsim.errors.ResultFileError` unless ``records`` are the points of
+        ``sweep`` in order (``index`` and ``run_id``).
+        """
+        from ..errors import ResultFileError
+
+        table = cls(sweep)
+        if len(records) != sweep.size or any(
+                r["index"] != i or r.get("run_id", sweep.run_id_of(i)) != sweep.run_id_of(i)
+                for i, r in enumerate(records)):
+            raise ResultFileError("the records do not match the points of the sweep (one per "
+                                  "point, by index)")
+        for rec in records:
+            table.add({"settling_applicable": True, **rec})
+        return table
+
+    def add(self, rec):
+        """Hold ``rec`` (a record of :func:`run_record` or :func:`failed_record`) at its
+        index."""
+        i = rec["index"]
+        for name, values in self._numbers.items():
+            value = rec.get(name)
+            if value is not None:
+                values[i] = value
+        for name, values in self._text.items():
+            value = rec.get(name) or ""
+            values[i] = self._shared.setdefault(value, value)
+        if not self._filled[i]:
+            self._filled[i] = True
+            self._count += 1
+
+    def __contains__(self, index):
+        return bool(self._filled[index])
+
+    def __len__(self):
+        """Points that have a record."""
+        return self._count
+
+    @property
+    def filled(self):
+        """Whether each point has its record (a bool array, by index)."""
+        return self._filled
+
+    @property
+    def complete(self):
+        """Every point has its record."""
+        return self._count == self.sweep.size
+
+    def column(self, name):
+        """The values of field ``name`` for every point (an array, by index; a text field as
+        an object array of str, the metrics with their :data:`METRICS` kind)."""
+        if name in self._text:
+            return self._text[name]
+        return self._numbers[name]
+
+    def record(self, index):
+        """The record of point ``index`` as a dict (as :func:`run_record` returns it)."""
+        out = {"index": int(index), "run_id": self.sweep.run_id_of(int(index))}
+        out.update({name: values[index] for name, values in self._text.items()})
+        out["sim_time"] = float(self._numbers["sim_time"][index])
+        for name, _, kind, _ in METRICS:
+            out[name] = _PLAIN[kind](self._numbers[name][index])
+        return out
+
+    def count(self, name, value):
+        """Points whose field ``name`` equals ``value``."""
+        return int(np.count_nonzero(self.column(name) == value))
+
+
+_DTYPES = {"float": np.float64, "bool": np.bool_, "int": np.int64}
+_PLAIN = {"float": float, "bool": bool, "int": int}

@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from .records import RecordTable
 from .statistics import describe, paired_many
 
 __all__ = ["summarise", "format_summary", "group_axis", "GROUP_AXES", "STAT_METRICS",
@@ -70,49 +71,76 @@ def metric_value(record, metric):
     return float(value) if ok and value is not None else math.nan
 
 
-def _statistics(records, labels, order):
-    return {g: {m: describe([metric_value(r, m) for r, lab in zip(records, labels) if lab == g])
-                for m in STAT_METRICS} for g in order}
+def _metric_values(table, metric):
+    """:func:`metric_value` of every point (NaN where undefined), as an array by index."""
+    status = table.column("status")
+    if metric == "settling_time":
+        ok = (status == "ok") & table.column("settled") & table.column("settling_applicable")
+    elif metric == "min_spacing":
+        ok = status != "failed"
+    else:
+        ok = status == "ok"
+    return np.where(ok, table.column(metric).astype(float), math.nan)
 
 
-def _paired(cells_list, order):
-    """Paired comparisons of every pair of groups, for each ``cells`` ({cell: {group: record}})
-    of ``cells_list``; the tests of all run in one :func:`~.statistics.paired_many`."""
+def _statistics(values, gid, order, where=None):
+    """Per group (and optionally only where ``where``), :func:`describe` of each metric."""
+    sel = np.ones(gid.size, dtype=bool) if where is None else where
+    return {g: {m: describe(values[m][sel & (gid == k)]) for m in STAT_METRICS}
+            for k, g in enumerate(order)}
+
+
+def _cell_table(cell, gid, n_cells, n_groups):
+    """(cell, group) → the last point index there (-1: none), as the per-cell dicts of
+    records the summary compares (a later point of a cell and group replaces an earlier)."""
+    at = np.full((n_cells, n_groups), -1, dtype=np.int64)
+    np.maximum.at(at, (cell, gid), np.arange(gid.size))
+    return at
+
+
+def _paired(tables, values, order):
+    """Paired comparisons of every pair of groups, for each (cell, group) table of
+    ``tables``; the tests of all run in one :func:`~.statistics.paired_many`."""
     layout, samples = [], []
-    for cells in cells_list:
+    for at in tables:
         entries = []
-        for a, b in itertools.combinations(order, 2):
-            both = [runs for runs in cells.values() if a in runs and b in runs]
+        for (ia, a), (ib, b) in itertools.combinations(enumerate(order), 2):
+            both = at[(at[:, ia] >= 0) & (at[:, ib] >= 0)]
             entries.append(({"a": a, "b": b}, len(samples)))
-            samples.extend(([metric_value(runs[a], m) for runs in both],
-                            [metric_value(runs[b], m) for runs in both]) for m in STAT_METRICS)
+            samples.extend((values[m][both[:, ia]], values[m][both[:, ib]])
+                           for m in STAT_METRICS)
         layout.append(entries)
     results = paired_many(samples)
     return [[{**head, **dict(zip(STAT_METRICS, results[k:k + len(STAT_METRICS)]))}
              for head, k in entries] for entries in layout]
 
 
-def _replicate_cells(sweep, records, labels, order, group_index):
+def _ravel(coords, axes, shape):
+    """Index of each point's values on ``axes`` in the row-major product of those axes."""
+    if not axes:
+        return np.zeros(coords[0].size if coords else 1, dtype=np.int64), 1
+    sub = tuple(shape[i] for i in axes)
+    return np.ravel_multi_index(tuple(coords[i] for i in axes), sub), math.prod(sub)
+
+
+def _replicate_cells(sweep, coords, gid, order, values, group_index):
     """Per value of the non-replicate axes: statistics over the replicates and paired
     comparisons."""
     rep = [sweep.axis_keys.index(k) for k in sweep.replicates]
     x_axes = [i for i in range(len(sweep.axes)) if i != group_index and i not in rep]
-    by_x = {}
-    for r, lab in zip(records, labels):
-        coords = sweep.coords(r["index"])
-        x = tuple(coords[i][1] for i in x_axes)
-        rkey = tuple(repr(coords[i][1]) for i in rep)
-        by_x.setdefault(tuple(repr(v) for v in x), (x, [], {}))
-        entry = by_x[tuple(repr(v) for v in x)]
-        entry[1].append((r, lab))
-        entry[2].setdefault(rkey, {})[lab] = r
-    cells = []
-    comparisons = _paired([replicate_cells for _, _, replicate_cells in by_x.values()], order)
-    for (x, pairs, _), compared in zip(by_x.values(), comparisons):
-        recs = [r for r, _ in pairs]
-        labs = [lab for _, lab in pairs]
-        cells.append({"x": {sweep.axis_keys[i]: v for i, v in zip(x_axes, x)},
-                      "groups": _statistics(recs, labs, order), "paired": compared})
+    x, n_x = _ravel(coords, x_axes, sweep.shape)
+    r, n_r = _ravel(coords, rep, sweep.shape)
+    at = _cell_table(x * n_r + r, gid, n_x * n_r, len(order))
+    cells, tables = [], []
+    for ix in range(n_x):
+        where = x == ix
+        first = int(np.argmax(where))
+        cells.append({"x": {sweep.axis_keys[i]: sweep.axes[i].values[coords[i][first]]
+                            for i in x_axes},
+                      "groups": _statistics(values, gid, order, where)})
+        tables.append(at[ix * n_r:(ix + 1) * n_r])
+    for cell, compared in zip(cells, _paired(tables, values, order)):
+        cell["paired"] = compared
     return [sweep.axis_keys[i] for i in x_axes], cells
 
 
@@ -124,14 +152,56 @@ def _stats(values):
     return float(arr.mean()), float(np.median(arr))
 
 
+def _groups(table, gid, order):
+    status = table.column("status")
+    settled = table.column("settled")
+    groups = {}
+    for k, g in enumerate(order):
+        mine = gid == k
+        good = mine & (status == "ok")
+        counted = mine & (status != "failed")
+        st_mean, st_median = _stats(table.column("settling_time")[counted & settled])
+        lq_mean, lq_median = _stats(table.column("lq_cost")[good])
+        groups[g] = {"runs": int(mine.sum()), "failed": int((mine & (status == "failed")).sum()),
+                     "collided": int((mine & (status == "collided")).sum()),
+                     "settled": int((counted & settled).sum()),
+                     "settling_time_mean": st_mean, "settling_time_median": st_median,
+                     "lq_cost_mean": lq_mean, "lq_cost_median": lq_median,
+                     "wins_settling_time": 0, "wins_lq_cost": 0}
+    return groups
+
+
+def _wins(table, at, order, out):
+    """Wins and ties of each cell with two groups or more (see the module docstring)."""
+    status = table.column("status")
+    scores = {"settling_time": np.where((status == "ok") & table.column("settled"),
+                                        table.column("settling_time"), math.inf),
+              "lq_cost": np.where(status == "ok", table.column("lq_cost"), math.inf)}
+    groups = out["groups"]
+    for row in at:
+        present = [(g, i) for g, i in zip(order, row) if i >= 0]
+        if len(present) < 2:
+            continue
+        out["comparisons"] += 1
+        for metric, score in scores.items():
+            values = [(g, score[i]) for g, i in present]
+            best = min(v for _, v in values)
+            winners = [g for g, v in values if v == best]
+            if len(winners) == 1 and math.isfinite(best):
+                groups[winners[0]][f"wins_{metric}"] += 1
+            else:
+                out[f"ties_{metric}"] += 1
+
+
 def summarise(sweep, records):
     """Per-formation statistics and wins of a finished sweep (see the module docstring).
 
     Parameters
     ----------
     sweep : Sweep
-    records : sequence of dict
-        One per point, by index.
+    records : RecordTable or sequence of dict
+        One record per point, by index (:class:`~ringsim.sweep.records.RecordTable`, or dicts
+        as :func:`~ringsim.sweep.records.run_record` returns them).
 
     Returns
     -------
@@ -143,57 +213,35 @@ def summarise(sweep, records):
         group has no such run),
         ``wins_settling_time``, ``wins_lq_cost``.
     """
+    table = records if isinstance(records, RecordTable) else \
+        RecordTable.from_records(sweep, records)
     axis = group_axis(sweep)
+    coords = np.unravel_index(np.arange(sweep.size), sweep.shape) if sweep.axes else ()
     if axis is not None:
         j = sweep.axis_keys.index(axis)
-        labels = [_label(sweep.coords(r["index"])[j][1]) for r in records]
+        labels = np.array([_label(v) for v in sweep.axes[j].values], dtype=object)[coords[j]]
         others = [i for i in range(len(sweep.axes)) if i != j]
     else:
-        labels = [r["formation_kind"] for r in records]
+        labels = table.column("formation_kind")
         others = None
-    order = list(dict.fromkeys(labels))
-    groups = {}
-    for g in order:
-        recs = [r for r, lab in zip(records, labels) if lab == g]
-        good = [r for r in recs if r["status"] == "ok"]
-        st_mean, st_median = _stats([r["settling_time"] for r in recs
-                                     if r["status"] != "failed" and r["settled"]])
-        lq_mean, lq_median = _stats([r["lq_cost"] for r in good])
-        groups[g] = {"runs": len(recs), "failed": sum(r["status"] == "failed" for r in recs),
-                     "collided": sum(r["status"] == "collided" for r in recs),
-                     "settled": sum(bool(r["settled"]) for r in recs
-                                    if r["status"] != "failed"),
-                     "settling_time_mean": st_mean, "settling_time_median": st_median,
-                     "lq_cost_mean": lq_mean, "lq_cost_median": lq_median,
-                     "wins_settling_time": 0, "wins_lq_cost": 0}
+    order = list(dict.fromkeys(labels.tolist()))
+    gid = np.empty(labels.size, dtype=np.int64)
+    for k, g in enumerate(order):
+        gid[labels == g] = k
+    values = {m: _metric_values(table, m) for m in STAT_METRICS}
     out = {"group_by": axis or "formation_kind",
            "compare_over": [sweep.axis_keys[i] for i in others] if others is not None else [],
            "replicates": list(sweep.replicates), "comparisons": 0, "ties_settling_time": 0,
-           "ties_lq_cost": 0, "groups": groups,
-           "statistics": _statistics(records, labels, order)}
+           "ties_lq_cost": 0, "groups": _groups(table, gid, order),
+           "statistics": _statistics(values, gid, order)}
     if others is None or len(order) < 2:
         return out
-    cells = {}
-    for r, lab in zip(records, labels):
-        coords = sweep.coords(r["index"])
-        cell = tuple(repr(coords[i][1]) for i in others)
-        cells.setdefault(cell, {})[lab] = r
-    out["paired"] = _paired([cells], order)[0]
+    cell, n_cells = _ravel(coords, others, sweep.shape)
+    at = _cell_table(cell, gid, n_cells, len(order))
+    out["paired"] = _paired([at], values, order)[0]
     if sweep.replicates:
-        out["x_axes"], out["cells"] = _replicate_cells(sweep, records, labels, order, j)
-    for runs in cells.values():
-        if len(runs) < 2:
-            continue
-        out["comparisons"] += 1
-        for metric, ok in (("settling_time", lambda r: r["status"] == "ok" and r["settled"]),
-                           ("lq_cost", lambda r: r["status"] == "ok")):
-            score = {g: (r[metric] if ok(r) else math.inf) for g, r in runs.items()}
-            best = min(score.values())
-            winners = [g for g, s in score.items() if s == best]
-            if len(winners) == 1 and math.isfinite(best):
-                groups[winners[0]][f"wins_{metric}"] += 1
-            else:
-                out[f"ties_{metric}"] += 1
+        out["x_axes"], out["cells"] = _replicate_cells(sweep, coords, gid, order, values, j)
+    _wins(table, at, order, out)
     return out
 
 

@@ -45,7 +45,6 @@ Files of format version 1 are read too (``final_mean_speed`` is NaN there).
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -59,7 +58,7 @@ from ..presets import HDV_UNITS
 from ..sim.scenario import SECTION_CLASSES
 from ..sim.scenariofile import scenario_to_toml
 from .axes import canonical_json
-from .records import METRICS, TEXT_FIELDS
+from .records import METRICS, TEXT_FIELDS, RecordTable
 
 __all__ = ["write_sweep", "read_sweep", "sweep_table", "read_trajectory", "SweepData", "FORMAT",
            "FORMAT_VERSION", "key_units", "LAYOUT"]
@@ -150,9 +149,10 @@ def write_sweep(path, sweep, records, trajectory=None, summary=None, executor=""
     ----------
     path : str or Path
     sweep : Sweep
-    records : sequence of dict
+    records : RecordTable or sequence of dict
         One per point, by index: ``index``, ``run_id``, ``status``, ``error``, ``sim_time``
-        [s] and every metric of :data:`METRICS`.
+        [s] and every metric of :data:`METRICS` (a complete
+        :class:`~ringsim.sweep.records.RecordTable`, or dicts).
     trajectory : callable, optional
         ``trajectory(run_id)`` → dict with ``time`` (T,), ``position`` and ``velocity``
         (T, n), or None; written under ``runs/<run_id>/``.
@@ -164,10 +164,12 @@ def write_sweep(path, sweep, records, trajectory=None, summary=None, executor=""
         Overwrite an existing file.
     """
     n = sweep.size
-    if len(records) != n or any(r["index"] != i or r["run_id"] != sweep.run_id_of(i)
-                                for i, r in enumerate(records)):
+    table = records if isinstance(records, RecordTable) else \
+        RecordTable.from_records(sweep, records)
+    if table.sweep is not sweep or not table.complete:
         raise ResultFileError("the records do not match the points of the sweep (one per "
                               "point, by index)")
+    run_ids = [sweep.run_id_of(i) for i in range(n)]
     with atomic_h5(path, force=force) as f:
         write_root_attrs(f, FORMAT, FORMAT_VERSION, description=sweep.description,
                          sweep=sweep.text, sweep_hash=sweep.hash,
@@ -178,7 +180,7 @@ def write_sweep(path, sweep, records, trajectory=None, summary=None, executor=""
         add_dataset(f, "run", np.arange(n, dtype=np.int64), "1",
                     description="expansion index of the point")
         f["run"].make_scale("run")
-        _strings(f, "run_id", [r["run_id"] for r in records], "stable id of the point")
+        _strings(f, "run_id", run_ids, "stable id of the point")
         coords = [sweep.coords(i) for i in range(n)]
         for j, axis in enumerate(sweep.axes):
             data, encoding = _column([c[j][1] for c in coords])
@@ -190,25 +192,23 @@ def write_sweep(path, sweep, records, trajectory=None, summary=None, executor=""
             if encoding:
                 ds.attrs["encoding"] = encoding
         for name, text in TEXT_FIELDS:
-            _strings(f, name, [r.get(name) or "" for r in records], text)
+            _strings(f, name, table.column(name), text)
         for name, units, kind, text in METRICS:
             dtype = {"float": float, "bool": np.int8, "int": np.int64}[kind]
-            add_dataset(f, name, np.array([r[name] for r in records], dtype=dtype), units,
-                        dims=("run",), description=text)
+            add_dataset(f, name, table.column(name).astype(dtype), units, dims=("run",),
+                        description=text)
         g = f.create_group("timing")
         add_dataset(g, "run", np.arange(n, dtype=np.int64), "1",
                     description="expansion index of the point")
         g["run"].make_scale("run")
-        add_dataset(g, "sim_time", np.array([r.get("sim_time", math.nan) for r in records],
-                                            dtype=float), "s", dims=("run",),
+        add_dataset(g, "sim_time", table.column("sim_time"), "s", dims=("run",),
                     description="time spent in simulate() by the worker")
         if trajectory is not None:
             runs = f.create_group("runs")
             for i in range(n):
-                traj = trajectory(records[i]["run_id"])
+                traj = trajectory(run_ids[i])
                 if traj is not None:
-                    _write_trajectory(runs.create_group(records[i]["run_id"]),
-                                      sweep.point(i), traj)
+                    _write_trajectory(runs.create_group(run_ids[i]), sweep.point(i), traj)
 
 
 def _write_trajectory(g, point, traj):

@@ -93,6 +93,7 @@ def run_chunk(chunk):
         scenario = None
         try:
             scenario = _scenario(chunk, overrides, base)
+            t0 = time.perf_counter()  # sim_time: the simulation, not the scenario's build
             run = simulate(scenario, gains=None if key is None else chunk.gains[key])
         except RingsimError as exc:
             out.append((failed_record(index, rid, exc, scenario,
