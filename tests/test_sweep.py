@@ -257,6 +257,8 @@ def test_serial_equals_direct_simulation_and_designs_shared(tmp_path):
             assert a == b or (np.isnan(a) and np.isnan(b)), name
         assert bool(data.columns["settled"][p.index]) == direct["settled"]
     assert list(data.columns["run_id"]) == [p.run_id for p in s.points]
+    for key in s.axis_keys:  # each point's values, whatever the axis order and type
+        assert list(data.columns[key]) == [dict(p.coords)[key] for p in s.points], key
     assert data.units["settling_time"] == "s" and data.units["min_spacing"] == "m"
     assert data.attrs["sweep_hash"] == s.hash and data.sweep_text == s.text
     assert set(data.columns["formation_kind"]) == {"uniform", "platoon"}

@@ -86,19 +86,41 @@ formation = ["uniform", "platoon"]
 """
 
 
-def test_a_points_scenario_rebuilds_only_the_tables_its_overrides_touch(tmp_path):
-    from ringsim.sweep.tasks import Chunk, _base_sections, _scenario
+def test_a_points_scenario_builds_only_tables_no_earlier_point_had(tmp_path):
+    """Each point's scenario equals the one built from its whole document; a table no override
+    touches is the base's, a table with the overrides of an earlier point is that point's."""
+    from ringsim.sweep import tasks
+    from ringsim.sweep.tasks import Chunk, _scenario
 
     (tmp_path / "base.toml").write_text(_BASE)
     sweep = rs.sweep_from_text(_SWEEP, base_dir=tmp_path)
-    chunk = Chunk(base_doc=sweep._base_doc, base_dir=str(tmp_path), points=(), gains={})
-    base = _base_sections(chunk)
+    chunk = Chunk(base_doc=sweep._base_doc, base_dir=str(tmp_path), points=(), gains={},
+                  sweep_hash=sweep.hash)
+    tasks._SECTIONS.clear()
+    first = {}
     for point in sweep.points:
-        got = _scenario(chunk, point.overrides, base)
+        got = _scenario(chunk, point.overrides)
         assert got == sweep.scenario_of(point.overrides), point.label
-        for name in ("ring", "limits", "metrics", "noise", "initial"):
-            assert getattr(got, name) is base[name]  # reused, not rebuilt
-        for name in ("av", "hdv", "integrator"):
-            assert getattr(got, name) is not base[name]
-        assert got.perturbations is not base["perturbation"]
         assert got.perturbations[0].vehicle == dict(point.coords)["perturbation.1.vehicle"]
+        first[point.index] = got
+    base = tasks._base_sections(chunk)
+    again = {p.index: _scenario(chunk, p.overrides) for p in sweep.points}
+    for point in sweep.points:
+        got, seen = again[point.index], first[point.index]
+        for name in ("ring", "limits", "metrics", "noise", "initial"):
+            assert getattr(got, name) is base[name]  # never rebuilt
+        same_seed = next(p for p in sweep.points if dict(p.coords)["hdv.seed"] ==
+                         dict(point.coords)["hdv.seed"])
+        assert got.hdv is first[same_seed.index].hdv is seen.hdv  # built once per seed
+        assert got.av is seen.av and got.integrator is seen.integrator
+        assert got.perturbations is seen.perturbations
+    # another sweep (another hash) with the same overrides does not see these sections
+    changed = tmp_path / "b2.toml"
+    changed.write_text(_BASE.replace("vehicles = 12", "vehicles = 14").replace("-3.0", "-4.0"))
+    other = rs.sweep_from_text(_SWEEP.replace('"base.toml"', '"b2.toml"'), base_dir=tmp_path)
+    chunk2 = Chunk(base_doc=other._base_doc, base_dir=str(tmp_path), points=(), gains={},
+                   sweep_hash=other.hash)
+    p = other.points[3]
+    assert _scenario(chunk2, p.overrides) == other.scenario_of(p.overrides)
+    got = _scenario(chunk2, p.overrides)
+    assert (got.ring.vehicles, got.perturbations[0].accel) == (14, -4.0)

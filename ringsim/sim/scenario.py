@@ -372,10 +372,10 @@ def scenario_from_dict(d, sections=None):
     Scenario
     """
     _table("scenario", d)
-    check_depth(d, "")
+    sections = sections or {}
+    check_depth({k: v for k, v in d.items() if k not in sections}, "")  # the tables built
     check_keys("", d, TOP_KEYS)
     kw = {}
-    sections = sections or {}
     for name, cls in _TABLES:
         if name in sections:
             kw[name] = sections[name]

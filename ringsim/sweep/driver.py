@@ -40,7 +40,8 @@ import numpy as np
 
 from ..errors import ParameterError, ResultFileError, RingsimError, SweepError
 from ..io.atomic import check_output, remove_stale_parts
-from ..parallel import CONNECT_TIMEOUT, WORKER_PRELOAD, make_executor, start_workers_early
+from ..parallel import (CONNECT_TIMEOUT, WORKER_PRELOAD, make_executor,
+                        single_threaded_blas, start_workers_early)
 from ..progress import progress_bar
 from .definition import Sweep
 from .parsing import load_sweep
@@ -183,7 +184,7 @@ def _tasks(sweep, pending, keys, gains, size, workers, trajectories):
         used = {keys[i] for i in part} - {None}
         yield Chunk(base_doc=base_doc, base_dir=base_dir, points=points,
                     gains={key: gains[key] for key in used}, trajectories=trajectories,
-                    formations=formations)
+                    formations=formations, sweep_hash=sweep.hash)
 
 
 def _design(sweep, pending, record):
@@ -238,7 +239,11 @@ def _run_pending(sweep, work, pending, records, options, reused):
         # The summary's statistics import scipy.stats (~0.3 s): meanwhile, not after the runs.
         threading.Thread(target=importlib.import_module, args=("scipy.stats",),
                          daemon=True).start()
-        keys, gains, runnable, designs = _design(sweep, pending, record)
+        # One BLAS thread: the designs are small dense solves, and a second thread would
+        # contend with the forkserver's start-up for the other core (a design took 0.16 s
+        # instead of 0.01 s).
+        with single_threaded_blas():
+            keys, gains, runnable, designs = _design(sweep, pending, record)
         if not runnable:
             return ran, sim_time, designs, "none (every pending run failed its design)"
         tasks = _tasks(sweep, runnable, keys, gains, options["chunksize"], ex.workers,

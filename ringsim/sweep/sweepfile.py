@@ -181,9 +181,12 @@ def write_sweep(path, sweep, records, trajectory=None, summary=None, executor=""
                     description="expansion index of the point")
         f["run"].make_scale("run")
         _strings(f, "run_id", run_ids, "stable id of the point")
-        coords = [sweep.coords(i) for i in range(n)]
+        # Each axis's values encoded once, then spread to the points by their coordinate
+        # indices (no per-point Python objects: flat memory for any sweep size).
+        where = np.unravel_index(np.arange(n), sweep.shape) if sweep.axes else ()
         for j, axis in enumerate(sweep.axes):
-            data, encoding = _column([c[j][1] for c in coords])
+            data, encoding = _column(list(axis.values))
+            data = data[where[j]]
             units = "1" if axis.named else key_units(axis.key)
             text = (f"variant of the named axis {axis.key}" if axis.named
                     else f"swept scenario key {axis.key}")

@@ -39,6 +39,9 @@ class Chunk:
         ``(index, run_id, overrides, design key or None)``.
     gains : dict
         Design key → gain ``K`` (k, 2n).
+    sweep_hash : str
+        The sweep's definition hash: with ``base_dir``, the key of the sections a worker
+        keeps between its chunks.
     trajectories : bool
         Also return ``time``, ``position`` and ``velocity`` of each run.
     formations : dict
@@ -50,27 +53,57 @@ class Chunk:
     base_dir: str
     points: tuple
     gains: dict
+    sweep_hash: str
     trajectories: bool = False
     formations: dict = None
 
 
-def _scenario(chunk, overrides, base):
-    """The scenario of a point: the base document with its overrides, rebuilding only the
-    tables they touch (the others are ``base``'s, built once per chunk)."""
+#: Sections a worker has built for the points of a sweep, by (sweep hash, folder, table, the
+#: overrides of that table): a sweep repeats few distinct values per table (40 braking
+#: positions, 25 driver draws, two formations), so most points build no section at all.
+_SECTIONS = {}
+_SECTIONS_MAX = 4096
+
+
+def _scenario(chunk, overrides):
+    """The scenario of a point: the base document with its overrides.  A table no override
+    touches is the base's, and a table whose overrides an earlier point of the sweep had is
+    that point's; only the others are built (and validated) from the document."""
     from ..config.overrides import apply_overrides
-    from ..sim.scenario import scenario_from_dict
+    from ..sim.scenario import scenario_from_dict, scenario_sections
     from .definition import _resolve_gains
 
-    touched = {key.split(".", 1)[0] for key, _ in overrides}
-    reuse = {name: section for name, section in base.items() if name not in touched}
-    return scenario_from_dict(_resolve_gains(apply_overrides(chunk.base_doc, list(overrides)),
-                                             chunk.base_dir), sections=reuse)
+    base = _base_sections(chunk)
+    by_table = {}
+    for key, value in overrides:
+        by_table.setdefault(key.split(".", 1)[0], []).append((key, value))
+    sections, keys = dict(base), {}
+    for name, items in by_table.items():
+        sections.pop(name, None)
+        if name in base:  # a table (not "description")
+            keys[name] = (chunk.sweep_hash, chunk.base_dir, name, repr(items))
+            if keys[name] in _SECTIONS:
+                sections[name] = _SECTIONS[keys[name]]
+    if all(name in sections for name in by_table):
+        doc = chunk.base_doc  # every table is built already: the document is only checked
+    else:
+        doc = _resolve_gains(apply_overrides(chunk.base_doc, list(overrides)), chunk.base_dir)
+    scenario = scenario_from_dict(doc, sections=sections)
+    if len(_SECTIONS) > _SECTIONS_MAX:
+        _SECTIONS.clear()
+    built = scenario_sections(scenario)
+    for name, key in keys.items():
+        _SECTIONS.setdefault(key, built[name])
+    return scenario
 
 
 def _base_sections(chunk):
     from ..sim.scenario import scenario_from_dict, scenario_sections
 
-    return scenario_sections(scenario_from_dict(chunk.base_doc))
+    key = (chunk.sweep_hash, chunk.base_dir, "", "")
+    if key not in _SECTIONS:
+        _SECTIONS[key] = scenario_sections(scenario_from_dict(chunk.base_doc))
+    return _SECTIONS[key]
 
 
 def run_chunk(chunk):
@@ -86,13 +119,12 @@ def run_chunk(chunk):
     from .records import failed_record, run_record
 
     formation_cache.update(chunk.formations or {})
-    base = _base_sections(chunk)
     out = []
     for index, rid, overrides, key in chunk.points:
         t0 = time.perf_counter()
         scenario = None
         try:
-            scenario = _scenario(chunk, overrides, base)
+            scenario = _scenario(chunk, overrides)
             t0 = time.perf_counter()  # sim_time: the simulation, not the scenario's build
             run = simulate(scenario, gains=None if key is None else chunk.gains[key])
         except RingsimError as exc:
