@@ -11,12 +11,17 @@ are needed.
 """
 
 import importlib
-from importlib import metadata as _metadata
 
-try:
-    __version__ = _metadata.version("ringsim")
-except _metadata.PackageNotFoundError:  # a source tree that was not installed
-    __version__ = "0+unknown"
+
+def _version():
+    # importlib.metadata costs ~30 ms of imports (email, zipfile): paid when the version is
+    # first asked for, not by every process that imports ringsim (sweep workers, the CLI).
+    from importlib import metadata
+
+    try:
+        return metadata.version("ringsim")
+    except metadata.PackageNotFoundError:  # a source tree that was not installed
+        return "0+unknown"
 
 _EXPORTS = {
     "errors": ["RingsimError", "ParameterError", "FormationError", "DesignError",
@@ -62,6 +67,9 @@ __all__ = ["__version__", *_WHERE]
 
 
 def __getattr__(name):
+    if name == "__version__":
+        globals()[name] = value = _version()
+        return value
     module = _WHERE.get(name)
     if module is None:
         raise AttributeError(f"module 'ringsim' has no attribute {name!r}")

@@ -20,3 +20,18 @@ def test_every_export_is_the_object_of_its_module_even_after_all_imports():
 
 def test_dir_lists_the_public_api():
     assert {"simulate", "cooperative_gain", "sweep_table", "RingsimError"} <= set(dir(ringsim))
+
+
+def test_version_is_the_installed_one_and_costs_nothing_until_asked():
+    import subprocess
+    import sys
+    from importlib import metadata
+
+    code = ("import sys, ringsim; before = 'importlib.metadata' in sys.modules; "
+            "print(before, ringsim.__version__)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", metadata.version("ringsim")]
+    cli = subprocess.run([sys.executable, "-m", "ringsim", "--version"], capture_output=True,
+                         text=True)
+    assert cli.returncode == 0 and cli.stdout == f"ringsim {metadata.version('ringsim')}\n"

@@ -8,6 +8,7 @@ Heavy modules are imported inside the commands so ``ringsim --help`` stays fast.
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import os
 import sys
@@ -21,13 +22,23 @@ __all__ = ["main"]
 _COMMAND_MODULES = ("design", "studies", "run", "sweep", "ranking", "plot", "export")
 
 
+class _Version(argparse.Action):
+    """``--version``, looking the version up only when asked (importlib.metadata is ~30 ms of
+    every command's start otherwise)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .. import __version__
+
+        print(f"ringsim {__version__}")  # stdout, as argparse's own version action
+        parser.exit()
+
+
 def build_parser():
     """The argparse parser with every command registered."""
-    from .. import __version__
-
     parser = OneLineParser(prog="ringsim", description="AV formations on mixed-traffic "
                            "ring roads: H2 design, formation studies, nonlinear simulation.")
-    parser.add_argument("--version", action="version", version=f"ringsim {__version__}")
+    parser.add_argument("--version", action=_Version, nargs=0,
+                        help="show the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     sub.required = True
     for name in _COMMAND_MODULES:
