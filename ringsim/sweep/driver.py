@@ -165,23 +165,24 @@ def chunk_sizes(total, workers, size=None):
         left -= n
 
 
-def _tasks(sweep, pending, keys, gains, size, workers, trajectories):
-    """The chunks of ``pending`` points (sized by :func:`chunk_sizes`), ordered by design so
-    a chunk ships one gain, two where it spans the change of design."""
+def _tasks(sweep, plan, positions, gains, size, workers, trajectories):
+    """The chunks of the points at ``positions`` of ``plan`` (sized by :func:`chunk_sizes`),
+    grouped by design so a chunk ships one gain, two where it spans the change of design."""
     from ..design.search import formation_cache
 
     base_doc, base_dir = sweep._base_doc, sweep.base_dir
     formations = dict(formation_cache)
-    by_key = {}
-    for index in pending:
-        by_key.setdefault(keys[index], []).append(index)
-    order = [i for indices in by_key.values() for i in indices]
+    group = {}
+    group_of = np.array([group.setdefault(key, len(group)) for key in plan.keys],
+                        dtype=np.int64)
+    order = positions[np.argsort(group_of[plan.combo[positions]], kind="stable")]
     start = 0
     for n in chunk_sizes(len(order), workers, size):
-        part = order[start:start + n]
+        part = order[start:start + n].tolist()
         start += n
-        points = tuple((i, sweep.run_id_of(i), sweep.point(i).overrides, keys[i]) for i in part)
-        used = {keys[i] for i in part} - {None}
+        points = tuple((i, sweep.run_id_of(i), sweep.point(i).overrides, plan.key(p))
+                       for p, i in zip(part, plan.indices[part].tolist()))
+        used = {plan.key(p) for p in part} - {None}
         yield Chunk(base_doc=base_doc, base_dir=base_dir, points=points,
                     gains={key: gains[key] for key in used}, trajectories=trajectories,
                     formations=formations, sweep_hash=sweep.hash)
@@ -190,15 +191,15 @@ def _tasks(sweep, pending, keys, gains, size, workers, trajectories):
 def _design(sweep, pending, record):
     """Design every gain the pending points need (in the driver).
 
-    Returns ``(keys, gains, runnable, designs)``: the design key of each point, the gain of
-    each key, the points that can run, and the number of gains designed.  The points of a
-    design that fails are recorded as failed.
+    Returns ``(plan, gains, runnable, designs)``: the :class:`~.tasks.DesignPlan` of the
+    points, the gain of each key, the positions in the plan of the points that can run, and
+    the number of gains designed.  The points of a design that fails are recorded as failed.
     """
     from ..sim.controller import design_gain
 
-    keys, plans = plan_designs(sweep, pending)
+    plan = plan_designs(sweep, pending)
     gains, failed = {}, {}
-    for key, (scenario, error) in plans.items():
+    for key, (scenario, error) in plan.designs.items():
         if error is None:
             try:
                 gains[key] = design_gain(scenario).K
@@ -206,11 +207,11 @@ def _design(sweep, pending, record):
             except RingsimError as exc:
                 error = exc
         failed[key] = error
-    bad = [i for i in pending if keys[i] in failed]
-    if bad:
-        record([failed_record(i, sweep.run_id_of(i), failed[keys[i]]) for i in bad], {})
-    runnable = [i for i in pending if keys[i] not in failed]
-    return keys, gains, runnable, len(gains)
+    bad = np.array([key in failed for key in plan.keys], dtype=bool)[plan.combo]
+    if bad.any():
+        record([failed_record(i, sweep.run_id_of(i), failed[plan.key(p)])
+                for p, i in zip(np.flatnonzero(bad).tolist(), plan.indices[bad].tolist())], {})
+    return plan, gains, np.flatnonzero(~bad), len(gains)
 
 
 def _run_pending(sweep, work, pending, records, options, reused):
@@ -243,10 +244,10 @@ def _run_pending(sweep, work, pending, records, options, reused):
         # contend with the forkserver's start-up for the other core (a design took 0.16 s
         # instead of 0.01 s).
         with single_threaded_blas():
-            keys, gains, runnable, designs = _design(sweep, pending, record)
-        if not runnable:
+            plan, gains, runnable, designs = _design(sweep, pending, record)
+        if not runnable.size:
             return ran, sim_time, designs, "none (every pending run failed its design)"
-        tasks = _tasks(sweep, runnable, keys, gains, options["chunksize"], ex.workers,
+        tasks = _tasks(sweep, plan, runnable, gains, options["chunksize"], ex.workers,
                        options["trajectories"])
         for results in ex.imap_unordered(run_chunk, tasks):
             record([r for r, _ in results],
@@ -330,9 +331,9 @@ def run_sweep(sweep, output, workers=None, scheduler=None, dask_local=False, res
         records = RecordTable(sweep)  # columns: flat memory for any sweep size
         work.records(sweep, records)
         reused = len(records)
-        pending = np.flatnonzero(~records.filled).tolist()
+        pending = np.flatnonzero(~records.filled)
         ran, sim_time, designs, description = (
-            _run_pending(sweep, work, pending, records, options, reused) if pending
+            _run_pending(sweep, work, pending, records, options, reused) if pending.size
             else (0, 0.0, 0, "none (every run was already in the journal)"))
         work.close()
         summary = summarise(sweep, records)

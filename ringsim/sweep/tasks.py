@@ -17,9 +17,11 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..errors import RingsimError, SweepError
 
-__all__ = ["Chunk", "run_chunk", "plan_designs", "warm_up", "DESIGN_DOMAINS"]
+__all__ = ["Chunk", "run_chunk", "plan_designs", "DesignPlan", "warm_up", "DESIGN_DOMAINS"]
 
 #: Sections whose keys can change a design (n, AV ids, drivers, v*, γ).
 DESIGN_DOMAINS = frozenset({"ring", "hdv", "av", "limits"})
@@ -138,43 +140,72 @@ def run_chunk(chunk):
     return out
 
 
-def plan_designs(sweep, indices):
-    """Design key (or None) of every point of ``indices``, and the scenario to design each key.
+@dataclass(frozen=True, eq=False)
+class DesignPlan:
+    """The designs points need (:func:`plan_designs`), as arrays: flat memory for any sweep.
 
-    Returns
-    -------
-    keys : dict of int to object
-        Point index → design key (None: the point designs no gain).
+    Attributes
+    ----------
+    indices : ndarray of int64, shape (P,)
+        The points planned.
+    combo : ndarray of int64, shape (P,)
+        Per point, its combination of the design axes' values: an index into ``keys``.
+    keys : list
+        Per combination, its design key (None: its points design no gain; an ``("error",
+        …)`` key: its scenario is invalid).
     designs : dict
         Design key → ``(scenario, error)``: a scenario to design it from, or the
         :class:`~ringsim.errors.RingsimError` that makes its points fail.
     """
+
+    indices: np.ndarray
+    combo: np.ndarray
+    keys: list
+    designs: dict
+
+    def key(self, position):
+        """The design key of the point at ``position`` of :attr:`indices`."""
+        return self.keys[self.combo[position]]
+
+
+def plan_designs(sweep, indices):
+    """The design key of every point of ``indices``, and the scenario to design each key.
+
+    The key depends only on the values of the axes that can change a design
+    (:data:`DESIGN_DOMAINS`), so it is computed once per combination of those values.
+
+    Returns
+    -------
+    DesignPlan
+    """
     from ..design.cache import design_key
     from ..sim.controller import design_ring
 
+    indices = np.asarray(indices, dtype=np.int64)
     relevant = [j for j, a in enumerate(sweep.axes) if a.domains & DESIGN_DOMAINS]
-    by_combo, keys, designs = {}, {}, {}
-    for index in indices:
-        coords = sweep.coords(index)
-        combo = tuple(coords[j][1] for j in relevant)
-        combo_key = tuple(repr(c) for c in combo)
-        if combo_key not in by_combo:
-            pairs = [kv for j, v in zip(relevant, combo) for kv in sweep.axes[j].overrides(v)]
-            try:
-                scenario = sweep.scenario_of(pairs)
-                scenario.formation  # a searched formation is searched here, once
-                if scenario.av.controller != "h2":
-                    by_combo[combo_key] = None
-                else:
-                    key = design_key(design_ring(scenario), scenario.av.gamma)
-                    designs.setdefault(key, (scenario, None))
-                    by_combo[combo_key] = key
-            except (RingsimError, SweepError) as exc:
-                key = ("error", combo_key)
-                designs[key] = (None, exc)
-                by_combo[combo_key] = key
-        keys[index] = by_combo[combo_key]
-    return keys, designs
+    shape = tuple(sweep.shape[j] for j in relevant)
+    where = np.unravel_index(indices, sweep.shape) if sweep.axes else ()
+    flat = (np.ravel_multi_index(tuple(where[j] for j in relevant), shape) if relevant
+            else np.zeros(indices.size, dtype=np.int64))
+    combos, inverse = np.unique(flat, return_inverse=True)
+    keys, designs = [], {}
+    for combo in combos.tolist():
+        at = np.unravel_index(combo, shape) if relevant else ()
+        pairs = [kv for j, c in zip(relevant, at)
+                 for kv in sweep.axes[j].overrides(sweep.axes[j].values[int(c)])]
+        try:
+            scenario = sweep.scenario_of(pairs)
+            scenario.formation  # a searched formation is searched here, once
+            key = None
+            if scenario.av.controller == "h2":
+                key = design_key(design_ring(scenario), scenario.av.gamma)
+                designs.setdefault(key, (scenario, None))
+        except (RingsimError, SweepError) as exc:
+            key = ("error", combo)
+            designs[key] = (None, exc)
+        keys.append(key)
+    return DesignPlan(indices=indices, combo=inverse.reshape(-1).astype(np.int64), keys=keys,
+                      designs=designs)
 
 
 def warm_up():
