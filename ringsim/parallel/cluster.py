@@ -8,6 +8,7 @@ import contextlib
 import itertools
 import multiprocessing
 import re
+import threading
 
 from .. import validate
 from ..errors import OptionalDependencyError, SweepError
@@ -92,47 +93,72 @@ class DaskExecutor:
 
     def __init__(self, address=None, workers=None, processes=True, initializer=None,
                  timeout=CONNECT_TIMEOUT, dashboard=False, preload=()):
-        try:
-            import logging
+        import importlib.util
 
-            from distributed import Client, LocalCluster
-        except ImportError:
+        if importlib.util.find_spec("distributed") is None:
             raise OptionalDependencyError("--scheduler and --dask-local need Dask: pip install "
-                                          "'ringsim[dask]' (dask[distributed])") from None
+                                          "'ringsim[dask]' (dask[distributed])")
         timeout = validate.number("connect timeout", timeout, "s", "positive")
         if address is not None and (not isinstance(address, str) or not _ADDRESS.match(address)):
             raise SweepError(f"--scheduler {str(address)[:60]!r} is not a Dask scheduler "
                              f"address; write tcp://HOST:PORT or tls://HOST:PORT (e.g. "
                              f"tcp://10.0.0.5:8786)")
-        self._cluster = self._client = None
-        self.address = address
-        # distributed logs lost connections at ERROR level on stderr; the executor reports
-        # them as one SweepError instead
-        self._loggers = {name: logging.getLogger(name).level
-                         for name in ("distributed", "distributed.client", "tornado")}
-        for name in self._loggers:
-            logging.getLogger(name).setLevel(logging.CRITICAL)
+        self._cluster = self._client = self._error = None
+        self.address, self.processes, self.dashboard_link = address, processes, None
+        self._loggers = {}
+        args = (workers, processes, initializer, timeout, dashboard, preload)
+        if address is not None:  # a remote scheduler: connect now, so a bad one fails here
+            self._starter = None
+            self._start(*args)
+            self._ready()
+            return
+        # A LocalCluster starts in the background (importing distributed, starting the
+        # scheduler and the worker processes: ~1 s), while the driver designs.
+        self.workers = validate.positive_int("workers", workers if workers is not None
+                                             else cpu_count())
+        self._starter = threading.Thread(target=self._start, args=args, daemon=True,
+                                         name="ringsim-dask-start")
+        self._starter.start()
+
+    def _start(self, workers, processes, initializer, timeout, dashboard, preload):
+        import logging
+
         try:
-            if address is None:
-                n = validate.positive_int("workers", workers if workers is not None
-                                          else cpu_count())
-                self._cluster = _local_cluster(LocalCluster, n, processes, dashboard, preload)
+            from distributed import Client, LocalCluster
+
+            # distributed logs lost connections at ERROR level on stderr; the executor
+            # reports them as one SweepError instead (set after the import, which configures
+            # these loggers)
+            self._loggers = {name: logging.getLogger(name).level
+                             for name in ("distributed", "distributed.client", "tornado")}
+            for name in self._loggers:
+                logging.getLogger(name).setLevel(logging.CRITICAL)
+            if self.address is None:
+                self._cluster = _local_cluster(LocalCluster, self.workers, processes,
+                                               dashboard, preload)
                 self._client = Client(self._cluster, timeout=timeout)
+                self.dashboard_link = self._cluster.dashboard_link if dashboard else None
             else:
-                self._client = Client(address, timeout=timeout)
+                self._client = Client(self.address, timeout=timeout)
+                self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
+            if initializer is not None:
+                self._client.run(initializer)
         except Exception as exc:  # noqa: BLE001 - distributed raises many kinds here
+            where = self.address or "the LocalCluster"
+            self._error = SweepError(f"cannot connect to the Dask scheduler at {where} within "
+                                     f"{timeout:g} s ({type(exc).__name__})")
+
+    def _ready(self):
+        """Wait for the start; its failure as the one SweepError (the executor closed)."""
+        if self._starter is not None:
+            self._starter.join()
+            self._starter = None
+        if self._error is not None:
             self.close()
-            where = address or "the LocalCluster"
-            raise SweepError(f"cannot connect to the Dask scheduler at {where} within "
-                             f"{timeout:g} s ({type(exc).__name__})") from None
-        self.dashboard_link = self._cluster.dashboard_link if dashboard and self._cluster \
-            else None
-        self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
-        self.processes = processes
-        if initializer is not None:
-            self._client.run(initializer)
+            raise self._error
 
     def submit(self, fn, *args):
+        self._ready()
         # pure=False: a task is work to run, never a cached value to deduplicate.
         return self._client.submit(fn, *args, pure=False)
 
@@ -148,6 +174,7 @@ class DaskExecutor:
         four per worker): chunked submission with flat memory on the scheduler."""
         from distributed import as_completed
 
+        self._ready()
         window = window or 4 * self.workers
         it = iter(tasks)
         first = [self.submit(fn, t) for t in itertools.islice(it, window)]
@@ -165,6 +192,9 @@ class DaskExecutor:
     def close(self, cancel=False):
         import logging
 
+        if getattr(self, "_starter", None) is not None:
+            self._starter.join()
+            self._starter = None
         if self._client is not None:
             with contextlib.suppress(Exception):
                 self._client.close()

@@ -214,6 +214,11 @@ def _design(sweep, pending, record):
     return plan, gains, np.flatnonzero(~bad), len(gains)
 
 
+def _import_for_the_end():
+    for name in ("scipy.stats", "h5py"):
+        importlib.import_module(name)
+
+
 def _run_pending(sweep, work, pending, records, options, reused):
     """Simulate ``pending`` and journal the results; ``(ran, sim_time, designs, executor)``."""
     ran, sim_time = 0, 0.0
@@ -237,9 +242,9 @@ def _run_pending(sweep, work, pending, records, options, reused):
                                options["dask_local"], initializer=warm_up,
                                preload=WORKER_PRELOAD,
                                timeout=options["timeout"], dashboard=options["dashboard"])
-        # The summary's statistics import scipy.stats (~0.3 s): meanwhile, not after the runs.
-        threading.Thread(target=importlib.import_module, args=("scipy.stats",),
-                         daemon=True).start()
+        # The summary's statistics import scipy.stats (~0.3 s) and the sweep file h5py
+        # (~0.05 s): meanwhile, while the workers start, not after the runs.
+        threading.Thread(target=_import_for_the_end, daemon=True).start()
         # One BLAS thread: the designs are small dense solves, and a second thread would
         # contend with the forkserver's start-up for the other core (a design took 0.16 s
         # instead of 0.01 s).
