@@ -346,6 +346,46 @@ class Sweep:
         """Values per axis, in axis order (the points are their row-major product)."""
         return self._shape
 
+    def value_indices(self, indices=None):
+        """Per axis, the index of each point's value on it (row-major expansion).
+
+        Parameters
+        ----------
+        indices : array of int, optional
+            Point indices (default every point, in order).
+
+        Returns
+        -------
+        tuple of ndarray
+            One int64 array per axis, shaped like ``indices``.
+        """
+        indices = np.arange(self.size) if indices is None else np.asarray(indices, np.int64)
+        return np.unravel_index(indices, self._shape) if self.axes else ()
+
+    def combination(self, axes, value_indices):
+        """Index of each point's values on ``axes`` in the row-major product of those axes.
+
+        Parameters
+        ----------
+        axes : sequence of int
+            Axis positions, in axis order.
+        value_indices : tuple of ndarray
+            :meth:`value_indices` of the points.
+
+        Returns
+        -------
+        flat : ndarray of int64
+            The combination of each point (0 for every point when ``axes`` is empty).
+        count : int
+            Combinations of those axes' values.
+        """
+        shape = tuple(self._shape[i] for i in axes)
+        if not axes:
+            size = value_indices[0].shape if value_indices else ()
+            return np.zeros(size, dtype=np.int64), 1
+        return np.ravel_multi_index(tuple(value_indices[i] for i in axes), shape), \
+            math.prod(shape)
+
     @property
     def axis_keys(self):
         """Axis keys in order."""

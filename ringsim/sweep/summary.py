@@ -57,29 +57,28 @@ def _label(value):
     return str(value)
 
 
+def _defined(metric, status, settled, applicable):
+    """Where ``metric`` is defined (see the module docstring): scalars or arrays alike."""
+    if metric == "settling_time":
+        return (status == "ok") & settled & applicable
+    if metric == "min_spacing":
+        return status != "failed"
+    return status == "ok"
+
+
 def metric_value(record, metric):
     """The value of ``metric`` in ``record`` where it is defined (see the module docstring),
     else NaN."""
-    status = record["status"]
-    if metric == "settling_time":
-        ok = status == "ok" and record["settled"] and record.get("settling_applicable", True)
-    elif metric == "min_spacing":
-        ok = status != "failed"
-    else:
-        ok = status == "ok"
+    ok = _defined(metric, record["status"], bool(record.get("settled", False)),
+                  bool(record.get("settling_applicable", True)))
     value = record.get(metric)
     return float(value) if ok and value is not None else math.nan
 
 
 def _metric_values(table, metric):
     """:func:`metric_value` of every point (NaN where undefined), as an array by index."""
-    status = table.column("status")
-    if metric == "settling_time":
-        ok = (status == "ok") & table.column("settled") & table.column("settling_applicable")
-    elif metric == "min_spacing":
-        ok = status != "failed"
-    else:
-        ok = status == "ok"
+    ok = _defined(metric, table.column("status"), table.column("settled"),
+                  table.column("settling_applicable"))
     return np.where(ok, table.column(metric).astype(float), math.nan)
 
 
@@ -115,21 +114,13 @@ def _paired(tables, values, order):
              for head, k in entries] for entries in layout]
 
 
-def _ravel(coords, axes, shape):
-    """Index of each point's values on ``axes`` in the row-major product of those axes."""
-    if not axes:
-        return np.zeros(coords[0].size if coords else 1, dtype=np.int64), 1
-    sub = tuple(shape[i] for i in axes)
-    return np.ravel_multi_index(tuple(coords[i] for i in axes), sub), math.prod(sub)
-
-
 def _replicate_cells(sweep, coords, gid, order, values, group_index):
     """Per value of the non-replicate axes: statistics over the replicates and paired
     comparisons."""
     rep = [sweep.axis_keys.index(k) for k in sweep.replicates]
     x_axes = [i for i in range(len(sweep.axes)) if i != group_index and i not in rep]
-    x, n_x = _ravel(coords, x_axes, sweep.shape)
-    r, n_r = _ravel(coords, rep, sweep.shape)
+    x, n_x = sweep.combination(x_axes, coords)
+    r, n_r = sweep.combination(rep, coords)
     at = _cell_table(x * n_r + r, gid, n_x * n_r, len(order))
     cells, tables = [], []
     for ix in range(n_x):
@@ -216,7 +207,7 @@ def summarise(sweep, records):
     table = records if isinstance(records, RecordTable) else \
         RecordTable.from_records(sweep, records)
     axis = group_axis(sweep)
-    coords = np.unravel_index(np.arange(sweep.size), sweep.shape) if sweep.axes else ()
+    coords = sweep.value_indices()
     if axis is not None:
         j = sweep.axis_keys.index(axis)
         labels = np.array([_label(v) for v in sweep.axes[j].values], dtype=object)[coords[j]]
@@ -236,7 +227,7 @@ def summarise(sweep, records):
            "statistics": _statistics(values, gid, order)}
     if others is None or len(order) < 2:
         return out
-    cell, n_cells = _ravel(coords, others, sweep.shape)
+    cell, n_cells = sweep.combination(others, coords)
     at = _cell_table(cell, gid, n_cells, len(order))
     out["paired"] = _paired([at], values, order)[0]
     if sweep.replicates:

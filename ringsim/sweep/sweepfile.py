@@ -183,7 +183,7 @@ def write_sweep(path, sweep, records, trajectory=None, summary=None, executor=""
         _strings(f, "run_id", run_ids, "stable id of the point")
         # Each axis's values encoded once, then spread to the points by their coordinate
         # indices (no per-point Python objects: flat memory for any sweep size).
-        where = np.unravel_index(np.arange(n), sweep.shape) if sweep.axes else ()
+        where = sweep.value_indices()
         for j, axis in enumerate(sweep.axes):
             data, encoding = _column(list(axis.values))
             data = data[where[j]]

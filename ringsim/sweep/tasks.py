@@ -183,16 +183,13 @@ def plan_designs(sweep, indices):
 
     indices = np.asarray(indices, dtype=np.int64)
     relevant = [j for j, a in enumerate(sweep.axes) if a.domains & DESIGN_DOMAINS]
-    shape = tuple(sweep.shape[j] for j in relevant)
-    where = np.unravel_index(indices, sweep.shape) if sweep.axes else ()
-    flat = (np.ravel_multi_index(tuple(where[j] for j in relevant), shape) if relevant
-            else np.zeros(indices.size, dtype=np.int64))
-    combos, inverse = np.unique(flat, return_inverse=True)
+    where = sweep.value_indices(indices)
+    flat, _ = sweep.combination(relevant, where)
+    combos, first, inverse = np.unique(flat, return_index=True, return_inverse=True)
     keys, designs = [], {}
-    for combo in combos.tolist():
-        at = np.unravel_index(combo, shape) if relevant else ()
-        pairs = [kv for j, c in zip(relevant, at)
-                 for kv in sweep.axes[j].overrides(sweep.axes[j].values[int(c)])]
+    for combo, at in zip(combos.tolist(), first.tolist()):
+        pairs = [kv for j in relevant
+                 for kv in sweep.axes[j].overrides(sweep.axes[j].values[int(where[j][at])])]
         try:
             scenario = sweep.scenario_of(pairs)
             scenario.formation  # a searched formation is searched here, once
