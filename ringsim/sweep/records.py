@@ -150,6 +150,11 @@ class RecordTable:
             table.add({"settling_applicable": True, **rec})
         return table
 
+    @classmethod
+    def of(cls, sweep, records):
+        """``records`` if it is a table, else :meth:`from_records` of them."""
+        return records if isinstance(records, cls) else cls.from_records(sweep, records)
+
     def add(self, rec):
         """Hold ``rec`` (a record of :func:`run_record` or :func:`failed_record`) at its
         index."""

@@ -204,8 +204,7 @@ def summarise(sweep, records):
         group has no such run),
         ``wins_settling_time``, ``wins_lq_cost``.
     """
-    table = records if isinstance(records, RecordTable) else \
-        RecordTable.from_records(sweep, records)
+    table = RecordTable.of(sweep, records)
     axis = group_axis(sweep)
     coords = sweep.value_indices()
     if axis is not None:

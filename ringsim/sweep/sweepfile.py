@@ -164,8 +164,7 @@ def write_sweep(path, sweep, records, trajectory=None, summary=None, executor=""
         Overwrite an existing file.
     """
     n = sweep.size
-    table = records if isinstance(records, RecordTable) else \
-        RecordTable.from_records(sweep, records)
+    table = RecordTable.of(sweep, records)
     if table.sweep is not sweep or not table.complete:
         raise ResultFileError("the records do not match the points of the sweep (one per "
                               "point, by index)")
