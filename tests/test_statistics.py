@@ -96,29 +96,51 @@ formation = ["uniform", "platoon"]
 """
 
 
-def test_summary_cells_are_the_paired_tests_of_their_replicates(tmp_path):
-    """Every cell's comparison is paired() over that cell's replicates, in replicate order,
-    however the tests of all cells are batched."""
+_CELLS_SWEEP = """
+base = "base.toml"
+replicates = ["hdv.seed"]
+[axes]
+"perturbation.1.vehicle" = [1, 4]
+formation = ["uniform", "platoon"]
+"hdv.seed" = [0, 1, 2]
+"perturbation.1.accel" = [-3.0, -2.0]
+[variants.formation.uniform]
+"av.formation" = "uniform"
+[variants.formation.platoon]
+"av.formation" = "platoon"
+"""
+
+
+def test_summary_cells_are_the_statistics_of_their_replicates(tmp_path):
+    """One cell per combination of the other axes, in expansion order (the first axis
+    slowest); each holds describe() per group and paired() over that cell's replicates, in
+    replicate order, however the tests of all cells are batched."""
+    import itertools
+
     from ringsim.sweep.summary import STAT_METRICS, metric_value
 
     (tmp_path / "base.toml").write_text(_BASE)
-    sweep = rs.sweep_from_text(_SWEEP, base_dir=tmp_path)
+    sweep = rs.sweep_from_text(_CELLS_SWEEP, base_dir=tmp_path)
     out = rs.run_sweep(sweep, tmp_path / "s.h5", workers=1, progress=False)
     data = rs.read_sweep(tmp_path / "s.h5")
     records = [{"index": i, **{k: v[i].item() if hasattr(v[i], "item") else v[i]
                                for k, v in data.columns.items()}} for i in range(data.n_runs)]
     cells = out.summary["cells"]
-    assert [c["x"]["perturbation.1.vehicle"] for c in cells] == [1, 4]
+    assert out.summary["x_axes"] == ["perturbation.1.vehicle", "perturbation.1.accel"]
+    assert [tuple(c["x"].values()) for c in cells] == list(itertools.product([1, 4],
+                                                                             [-3.0, -2.0]))
     for cell in cells:
-        vehicle = cell["x"]["perturbation.1.vehicle"]
-        runs = {g: [r for r in records if sweep.coords(r["index"])[1][1] == vehicle
-                    and sweep.coords(r["index"])[0][1] == g] for g in ("uniform", "platoon")}
+        runs = {g: [r for r in records if dict(sweep.coords(r["index"]))["formation"] == g
+                    and all(dict(sweep.coords(r["index"]))[k] == v
+                            for k, v in cell["x"].items())] for g in ("uniform", "platoon")}
+        assert [len(v) for v in runs.values()] == [3, 3]
         (entry,) = cell["paired"]
         assert (entry["a"], entry["b"]) == ("uniform", "platoon")
         for m in STAT_METRICS:
-            ref = paired([metric_value(r, m) for r in runs["uniform"]],
-                         [metric_value(r, m) for r in runs["platoon"]])
-            assert entry[m] == ref, m
+            values = {g: [metric_value(r, m) for r in rs_] for g, rs_ in runs.items()}
+            assert entry[m] == paired(values["uniform"], values["platoon"]), m
+            for g in runs:
+                assert cell["groups"][g][m] == describe(values[g]), (g, m)
 
 
 def test_the_driver_holds_records_as_columns_of_a_few_hundred_bytes_a_run(tmp_path):
