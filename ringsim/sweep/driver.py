@@ -242,14 +242,17 @@ def _run_pending(sweep, work, pending, records, options, reused):
                                options["dask_local"], initializer=warm_up,
                                preload=WORKER_PRELOAD,
                                timeout=options["timeout"], dashboard=options["dashboard"])
-        # The summary's statistics import scipy.stats (~0.3 s) and the sweep file h5py
-        # (~0.05 s): meanwhile, while the workers start, not after the runs.
-        threading.Thread(target=_import_for_the_end, daemon=True).start()
         # One BLAS thread: the designs are small dense solves, and a second thread would
         # contend with the forkserver's start-up for the other core (a design took 0.16 s
         # instead of 0.01 s).
         with single_threaded_blas():
             plan, gains, runnable, designs = _design(sweep, pending, record)
+        # The summary's statistics import scipy.stats (~0.3 s) and the sweep file h5py
+        # (~0.05 s): meanwhile, while the workers start, not after the runs.  Not before the
+        # designs: an import thread holds the GIL the designs need, and the driver's extra
+        # core time slowed the forkserver too (designs 0.15 s instead of 0.035 s, workers
+        # starting 0.73-0.83 s instead of 0.56-0.60 s into the sweep).
+        threading.Thread(target=_import_for_the_end, daemon=True).start()
         if not runnable.size:
             return ran, sim_time, designs, "none (every pending run failed its design)"
         tasks = _tasks(sweep, plan, runnable, gains, options["chunksize"], ex.workers,
