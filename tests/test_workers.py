@@ -124,3 +124,26 @@ def test_a_points_scenario_builds_only_tables_no_earlier_point_had(tmp_path):
     assert _scenario(chunk2, p.overrides) == other.scenario_of(p.overrides)
     got = _scenario(chunk2, p.overrides)
     assert (got.ring.vehicles, got.perturbations[0].accel) == (14, -4.0)
+
+
+DASK_PROBE = r"""
+import json, os, sys
+from ringsim.parallel import DaskExecutor
+ex = DaskExecutor(workers=1, preload=("ringsim.sweep._preload",))
+try:
+    (_, pid), = list(ex.results([ex.submit(os.getpid)]))
+finally:
+    ex.close()
+print(json.dumps({"pandas": "pandas" in sys.modules, "other": pid != os.getpid()}))
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="no forkserver")
+def test_a_local_cluster_does_not_import_what_distributed_would_preload_in_the_driver():
+    """distributed imports pandas (and lz4, ...) in the driver to choose a forkserver preload,
+    which has no effect on the forkserver ringsim started: 0.16 s of the cluster's start."""
+    pytest.importorskip("distributed")
+    pytest.importorskip("pandas")
+    out = subprocess.run([sys.executable, "-c", DASK_PROBE], capture_output=True, text=True,
+                         check=True, timeout=120)
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {"pandas": False, "other": True}
