@@ -10,7 +10,7 @@ The package is layered (README, "Architecture"): ``errors``/``presets`` → ``va
 are needed.
 """
 
-import importlib
+from .lazy import lazy_exports
 
 
 def _version():
@@ -22,6 +22,7 @@ def _version():
         return metadata.version("ringsim")
     except metadata.PackageNotFoundError:  # a source tree that was not installed
         return "0+unknown"
+
 
 _EXPORTS = {
     "errors": ["RingsimError", "ParameterError", "FormationError", "DesignError",
@@ -61,22 +62,5 @@ _EXPORTS = {
     "sweep.sweepfile": ["read_sweep", "sweep_table", "SweepData"],
     "sweep.ranking": ["rank_formations", "Ranking", "write_ranking", "read_ranking"],
 }
-_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 
-__all__ = ["__version__", *_WHERE]
-
-
-def __getattr__(name):
-    if name == "__version__":
-        globals()[name] = value = _version()
-        return value
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'ringsim' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__, __all__ = lazy_exports(__name__, _EXPORTS, {"__version__": _version})

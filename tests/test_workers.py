@@ -15,23 +15,29 @@ PROBE = r"""
 import json, sys
 import ringsim.sweep._preload as pre
 loaded = {m: m in sys.modules for m in pre.UNUSED_BY_KERNEL + ("numpy.f2py",)}
+# what only the driver or the studies use (the package inits re-export them lazily)
+drivers = [m for m in ("ringsim.sweep.driver", "ringsim.sweep.summary", "ringsim.sweep.parsing",
+                       "ringsim.design.grid", "ringsim.design.submodular", "scipy.stats")
+           if m in sys.modules]
 import scipy.linalg  # still importable after the warm-up
 import ringsim as rs
 run = rs.simulate(rs.scenario_from_dict({"ring": {"vehicles": 6}, "av": {"ids": [2]},
                                           "integrator": {"horizon": 1.0}}))
-print(json.dumps({"loaded": loaded, "status": run.status,
+print(json.dumps({"loaded": loaded, "status": run.status, "drivers": drivers,
                   "hidden_left": [m for m in pre.UNUSED_BY_KERNEL if sys.modules.get(m, 0) is None]}))
 """
 
 
 def test_preload_loads_the_kernel_without_what_the_kernel_does_not_use():
     """The forkserver's warm-up leaves scipy.linalg and cffi unimported (numba would import
-    them, ~0.25 s of every sweep's start-up) and importable afterwards."""
+    them, ~0.25 s of every sweep's start-up) and importable afterwards, and imports none of
+    the driver's or the studies' modules."""
     out = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True,
                          check=True)
     got = json.loads(out.stdout)
     assert got["loaded"] == {"scipy.linalg": False, "cffi": False, "numpy.f2py": False}
     assert got["hidden_left"] == [] and got["status"] == "ok"
+    assert got["drivers"] == []
 
 
 def _worker_state():

@@ -368,7 +368,7 @@ def _aliases():
     import ringsim.plot
 
     out = {}
-    for name, module in ringsim._WHERE.items():
+    for name, module in _where().items():
         out[f"ringsim.{module}.{name}"] = f"ringsim.{name}"
         out[f"ringsim.{module.split('.')[0]}.{name}"] = f"ringsim.{name}"
     for name in ringsim.plot.__all__:
@@ -376,6 +376,13 @@ def _aliases():
         if module:
             out[f"{module}.{name}"] = f"ringsim.plot.{name}"
     return out
+
+
+def _where():
+    """``{public name: its module under ringsim}`` of the lazy re-exports of ``ringsim``."""
+    import ringsim
+
+    return {name: module for module, names in ringsim._EXPORTS.items() for name in names}
 
 
 def _candidates(target, aliases):
@@ -418,7 +425,8 @@ def _defining_module(name):
 
     package, _, short = name.rpartition(".")
     if package == "ringsim":
-        return f"ringsim.{ringsim._WHERE[short]}" if short in ringsim._WHERE else None
+        where = _where()
+        return f"ringsim.{where[short]}" if short in where else None
     if package == "ringsim.plot":
         for module in ("style", "runs", "ring", "sweeps", "studies"):
             if short in vars(importlib.import_module(f"ringsim.plot.{module}")):
