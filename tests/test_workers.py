@@ -41,9 +41,10 @@ def test_preload_loads_the_kernel_without_what_the_kernel_does_not_use():
 
 
 def _worker_state():
+    limiter_loaded = "threadpoolctl" in sys.modules  # the worker's set-up did not need it
     from threadpoolctl import threadpool_info
 
-    return {"scipy_linalg": "scipy.linalg" in sys.modules,
+    return {"scipy_linalg": "scipy.linalg" in sys.modules, "threadpoolctl": limiter_loaded,
             "openblas_env": os.environ.get("OPENBLAS_NUM_THREADS"),
             "blas_threads": sorted({p["num_threads"] for p in threadpool_info()
                                     if p["user_api"] == "blas"})}
@@ -51,15 +52,21 @@ def _worker_state():
 
 @pytest.mark.skipif(sys.platform == "win32", reason="no forkserver")
 def test_a_pool_worker_has_one_blas_thread_and_no_scipy_linalg():
+    """The forkserver starts with the BLAS thread variables at 1 (the driver's are kept),
+    so a worker has one BLAS thread without scipy.linalg or threadpoolctl."""
     from ringsim.parallel import WORKER_PRELOAD
     from ringsim.sweep.tasks import warm_up
 
+    driver_env = {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
     ex = PoolExecutor(2, initializer=warm_up, preload=WORKER_PRELOAD)
     try:
         (_, state), = list(ex.results([ex.submit(_worker_state)]))
     finally:
         ex.close()
-    assert state == {"scipy_linalg": False, "openblas_env": "1", "blas_threads": [1]}
+    # the forkserver started with one BLAS thread, so the worker needed no threadpoolctl
+    assert state == {"scipy_linalg": False, "threadpoolctl": False, "openblas_env": "1",
+                     "blas_threads": [1]}
+    assert {k: os.environ.get(k) for k in driver_env} == driver_env  # the driver's own
 
 
 _BASE = """

@@ -5,6 +5,7 @@ end when their driver is gone (see :mod:`ringsim.parallel`)."""
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import multiprocessing
 import os
 import threading
@@ -58,6 +59,29 @@ def single_threaded_blas(load_scipy=True):
 _BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
+def _blas_started_single_threaded():
+    """Whether this process's environment held BLAS to one thread when BLAS loaded: a worker
+    forked from the forkserver of :func:`start_forkserver`, which had them set before it
+    imported numpy, needs no ``threadpoolctl`` (~20 ms of each worker's start)."""
+    return all(os.environ.get(name) == "1" for name in _BLAS_THREAD_VARIABLES)
+
+
+@contextlib.contextmanager
+def _blas_environment_of_one_thread():
+    """Set :data:`_BLAS_THREAD_VARIABLES` to 1 while a child process is started (it inherits
+    them), then restore this process's values."""
+    saved = {name: os.environ.get(name) for name in _BLAS_THREAD_VARIABLES}
+    os.environ.update(dict.fromkeys(_BLAS_THREAD_VARIABLES, "1"))
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
 def _watch_driver(conn):
     """Exit this worker as soon as the driver is gone (its end of ``conn`` closes).
 
@@ -74,7 +98,8 @@ def _watch_driver(conn):
 def _worker_init(conn, initializer):
     threading.Thread(target=_watch_driver, args=(conn,), daemon=True,
                      name="ringsim-driver-watch").start()
-    single_threaded_blas(load_scipy=False)
+    if not _blas_started_single_threaded():
+        single_threaded_blas(load_scipy=False)
     if initializer is not None:
         initializer()
 
@@ -155,9 +180,9 @@ class PoolExecutor:
             raise ParameterError(f"context must be 'spawn' or 'forkserver', got {context!r}")
         self.context = context
         ctx = multiprocessing.get_context(context)
-        if context == "forkserver" and preload:
-            # Takes effect when this process starts its forkserver (once); harmless after.
-            ctx.set_forkserver_preload(["numpy", *preload])
+        if context == "forkserver":
+            # With its preload and one BLAS thread, if this process has none running yet.
+            start_forkserver(preload)
         # Only the driver holds the write end: it closes when the driver exits or is killed.
         self._alive_r, self._alive_w = ctx.Pipe(duplex=False)
         self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
@@ -240,7 +265,10 @@ def start_forkserver(preload=()):
     ctx = multiprocessing.get_context("forkserver")
     if preload:
         ctx.set_forkserver_preload(["numpy", *preload])
-    forkserver.ensure_running()
+    # The server, hence every worker, starts with one BLAS thread: the workers run one
+    # simulation each, and BLAS threads would only contend for their cores.
+    with _blas_environment_of_one_thread():
+        forkserver.ensure_running()
 
 
 def start_workers_early(workers=None, scheduler=None, dask_local=False):
