@@ -3,6 +3,7 @@ stores and the sweep file's table holds (one column per field)."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -75,13 +76,18 @@ def _plain(value):
 def _formation(scenario):
     """The formation fields of a record: ``avs``, ``formation_kind``, ``formation_method``,
     ``formation_J``."""
+    f = scenario.formation
+    avs, kind = _formation_text(scenario.n, tuple(f["avs"]))
+    return {"avs": avs, "formation_kind": kind, "formation_method": f["method"],
+            "formation_J": float(f["J"])}
+
+
+@functools.lru_cache(maxsize=1024)
+def _formation_text(n, avs):
+    # A sweep has few formations and many runs of each: joined and classified once each.
     from ..model.formation import classify
 
-    f = scenario.formation
-    avs = f["avs"]
-    return {"avs": ",".join(map(str, avs)),
-            "formation_kind": classify(scenario.n, avs) if avs else "none",
-            "formation_method": f["method"], "formation_J": float(f["J"])}
+    return ",".join(map(str, avs)), classify(n, avs) if avs else "none"
 
 
 def run_record(index, run_id, run, sim_time):
