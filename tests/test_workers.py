@@ -160,3 +160,31 @@ def test_a_local_cluster_does_not_import_what_distributed_would_preload_in_the_d
     out = subprocess.run([sys.executable, "-c", DASK_PROBE], capture_output=True, text=True,
                          check=True, timeout=120)
     assert json.loads(out.stdout.strip().splitlines()[-1]) == {"pandas": False, "other": True}
+
+
+CLI_PROBE = r"""
+import json, os, sys
+import ringsim.parallel.local as local
+
+def started(preload=()):
+    print(json.dumps({"heavy": [m for m in ("numpy", "scipy", "ringsim.sweep", "numba")
+                                if m in sys.modules], "preload": list(preload)}), flush=True)
+    os._exit(0)
+
+local.start_forkserver = started
+from ringsim.cli import main
+main(["sweep", sys.argv[1], "--workers", "2", "--no-progress"])
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="no forkserver")
+def test_the_cli_starts_the_workers_before_its_own_heavy_imports(tmp_path):
+    """`ringsim sweep` starts the workers' forkserver (~0.55 s of imports and the kernel)
+    before it imports numpy, scipy or the sweep modules, which then overlap it: building the
+    parser or limiting BLAS first had put 0.3 s in front of it."""
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('base = "none.toml"\n[axes]\n"hdv.seed" = [0, 1]\n')
+    out = subprocess.run([sys.executable, "-c", CLI_PROBE, str(sweep)], capture_output=True,
+                         text=True, timeout=120, cwd=tmp_path)
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got == {"heavy": [], "preload": ["ringsim.sweep._preload"]}

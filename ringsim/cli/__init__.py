@@ -65,6 +65,8 @@ def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     configure(enabled=not getattr(args, "no_progress", False))
+    if getattr(args, "early", None) is not None:
+        args.early(args)  # what a command starts before the imports below (sweep: workers)
     # The CLI solves small dense problems (n ≤ a few hundred): threaded BLAS only adds
     # contention (a 79 × 79 Riccati solve took 1.8 s threaded vs 0.05 s single-threaded on a
     # busy machine).  Numerical warnings (overflow in an ill-posed design, …) are held back: a

@@ -7,8 +7,6 @@ import json
 import math
 import sys
 
-import numpy as np
-
 __all__ = ["OneLineParser", "emit", "float_list", "id_list", "add_json", "add_driver_args",
            "driver_coefficients", "value_range"]
 
@@ -150,6 +148,8 @@ def driver_coefficients(args):
 
 
 def _jsonable(obj):
+    import numpy as np  # not at import: the parser is built before a sweep starts its workers
+
     if isinstance(obj, dict):
         return {str(k): _jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):

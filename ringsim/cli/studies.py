@@ -8,9 +8,10 @@ import sys
 
 from ._common import add_driver_args, add_json, driver_coefficients, float_list, value_range
 
-# the spec §9 grid, used when an axis is not given
-_SPEC_ALPHA = value_range("0.1:1.5:0.2")
-_SPEC_S_EQ = value_range("6:20:2")
+# the spec §9 grid, used when an axis is not given; parsed when used (parsing imports numpy,
+# which the CLI does not import before a sweep has started its workers)
+_SPEC_ALPHA = "0.1:1.5:0.2"
+_SPEC_S_EQ = "6:20:2"
 
 
 def register(sub):
@@ -192,8 +193,9 @@ def run_grid(args):
     ovm = {"v_max": args.v_max, "s_st": args.s_st, "s_go": args.s_go}
     ovm = {k: v for k, v in ovm.items() if v is not None}
     _check_output(args)
-    g = formation_grid(args.n, args.k, args.alpha or _SPEC_ALPHA, args.beta or _SPEC_ALPHA,
-                       args.s_eq or _SPEC_S_EQ, workers=_workers(args), progress=_progress(args),
+    spec_alpha, spec_s_eq = value_range(_SPEC_ALPHA), value_range(_SPEC_S_EQ)
+    g = formation_grid(args.n, args.k, args.alpha or spec_alpha, args.beta or spec_alpha,
+                       args.s_eq or spec_s_eq, workers=_workers(args), progress=_progress(args),
                        **_objective(args), **ovm)
     if args.output:
         write_formation_grid(args.output, g, force=args.force)

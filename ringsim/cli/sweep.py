@@ -62,14 +62,19 @@ def register(sub):
                         "trajectories of one run per formation) next to the sweep file; "
                         "without -o everything goes into the folder SWEEP/")
     add_json(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, early=start_early)
+
+
+def start_early(args):
+    """Start the workers' forkserver (numba, the kernel: ~0.55 s of CPU) before the driver's
+    own imports (numpy, scipy, the sweep), which then run on the other core meanwhile."""
+    from ..parallel import start_workers_early
+
+    start_workers_early(args.workers, args.scheduler, args.dask_local)
 
 
 def run(args):
-    from ..parallel import CONNECT_TIMEOUT, start_workers_early
-
-    # before the driver's own imports: the workers' imports overlap them
-    start_workers_early(args.workers, args.scheduler, args.dask_local)
+    from ..parallel import CONNECT_TIMEOUT
     from ..sweep import format_summary, load_sweep, run_sweep
 
     sweep = load_sweep(args.sweep)

@@ -23,7 +23,6 @@ happened, raised from :meth:`results`.
 
 from __future__ import annotations
 
-from .. import validate
 from ..errors import ParameterError
 from .cluster import CONNECT_TIMEOUT, DaskExecutor
 from .local import (WORKER_PRELOAD, PoolExecutor, SerialExecutor, cpu_count,
@@ -67,6 +66,8 @@ def make_executor(workers=None, scheduler=None, dask_local=False, dask_processes
     if dask_local:
         return DaskExecutor(workers=workers, processes=dask_processes, initializer=initializer,
                             timeout=timeout, dashboard=dashboard, preload=preload)
+    from .. import validate  # numpy: not before a sweep starts its workers
+
     workers = validate.positive_int("workers", workers if workers is not None else cpu_count())
     if workers == 1:
         return SerialExecutor()
@@ -86,6 +87,7 @@ def map_ordered(fn, tasks, workers=1, progress=None, desc="tasks"):
     progress : bool, optional
         A progress report (see :mod:`ringsim.progress`).
     """
+    from .. import validate
     from ..progress import progress_bar
 
     workers = validate.positive_int("workers", workers)

@@ -10,7 +10,6 @@ import multiprocessing
 import re
 import threading
 
-from .. import validate
 from ..errors import OptionalDependencyError, SweepError
 from .local import _END, cpu_count, start_forkserver
 
@@ -116,6 +115,8 @@ class DaskExecutor:
         if importlib.util.find_spec("distributed") is None:
             raise OptionalDependencyError("--scheduler and --dask-local need Dask: pip install "
                                           "'ringsim[dask]' (dask[distributed])")
+        from .. import validate  # numpy: not before a sweep starts its workers
+
         timeout = validate.number("connect timeout", timeout, "s", "positive")
         if address is not None and (not isinstance(address, str) or not _ADDRESS.match(address)):
             raise SweepError(f"--scheduler {str(address)[:60]!r} is not a Dask scheduler "

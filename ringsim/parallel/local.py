@@ -10,7 +10,6 @@ import multiprocessing
 import os
 import threading
 
-from .. import validate
 from ..errors import ParameterError, SweepError
 
 __all__ = ["SerialExecutor", "PoolExecutor", "cpu_count", "single_threaded_blas",
@@ -172,6 +171,8 @@ class PoolExecutor:
     name = "pool"
 
     def __init__(self, workers, initializer=None, preload=(), context=None):
+        from .. import validate  # numpy: not before a sweep starts its workers
+
         self.workers = validate.positive_int("workers", workers)
         if context is None:
             methods = multiprocessing.get_all_start_methods()
