@@ -166,6 +166,21 @@ def mib(x):
     return f"{x / 2 ** 20:.0f} MiB"
 
 
+def compile_bytecode():
+    """Compile ringsim's bytecode where it is missing, as ``pip install`` does: with
+    PYTHONDONTWRITEBYTECODE set, a source tree (an editable install) has none, and every
+    forkserver, worker and CLI process would compile the package's sources again (~50 ms of
+    each sweep's start).  Returns whether the variable is set (and so this ran)."""
+    import compileall
+
+    import ringsim
+
+    if not sys.dont_write_bytecode:
+        return False
+    compileall.compile_dir(Path(ringsim.__file__).parent, quiet=1)
+    return True
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2, help="workers (default 2)")
@@ -186,6 +201,9 @@ def main(argv=None):
                          opts.plot)
         return 0
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} before")
+    if compile_bytecode():
+        print("   (PYTHONDONTWRITEBYTECODE is set: ringsim's bytecode compiled first, as "
+              "`pip install` does)")
 
     mc = monte_carlo_text(25)
     sample = SingleRun(mc, opts.sample)
