@@ -205,15 +205,15 @@ def main(argv=None):
     opts = ap.parse_args(argv)
     w = opts.workers
     ok = True
+    if compile_bytecode():
+        print("(PYTHONDONTWRITEBYTECODE is set: ringsim's bytecode compiled first, as "
+              "`pip install` does)")
     if opts.plot and opts.plot_only:
         with tempfile.TemporaryDirectory() as tmp:
             plot_scaling(Bench(tmp, w), opts, SingleRun(monte_carlo_text(25), opts.sample).time(),
                          opts.plot)
         return 0
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} before")
-    if compile_bytecode():
-        print("   (PYTHONDONTWRITEBYTECODE is set: ringsim's bytecode compiled first, as "
-              "`pip install` does)")
 
     mc = monte_carlo_text(25)
     sample = SingleRun(mc, opts.sample)
