@@ -2,8 +2,8 @@
 
 Importing a package then costs only what its caller uses: a sweep worker's forkserver imports
 ``ringsim.sweep.tasks`` and the simulator without the driver, the summary or the grid and
-submodularity studies (median 20 ms of CPU, about 3 % of the server's start, which every sweep waits
-for), and the CLI starts without scipy, numba or h5py.
+submodularity studies (median 20 ms of CPU, about 3 % of the server's start, which every
+sweep waits for), and the CLI starts without scipy, numba or h5py.
 """
 
 import importlib
